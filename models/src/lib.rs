@@ -1,1 +1,13 @@
-//! placeholder
+//! flowrt-models: the object-flow predictor and the flow-conditioned diffusion policy in candle.
+pub mod activation;
+pub mod attention;
+pub mod conv_transpose;
+pub mod dinov2;
+pub mod layer_norm;
+pub mod losses;
+pub mod metrics;
+pub mod rng;
+pub mod scheduler;
+pub mod unet1d;
+pub mod vit_block;
+pub mod weights;
