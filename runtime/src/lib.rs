@@ -1,1 +1,8 @@
-//! placeholder
+//! Shared, model-free code of flowrt: the message contract, the bus, clocks, real-time primitives,
+//! the robot link and the motion pipeline. Nothing here links candle: the servo depends on this
+//! crate alone.
+
+pub mod alloc;
+pub mod msg;
+pub mod rt;
+pub mod time;

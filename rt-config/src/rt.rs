@@ -1,0 +1,118 @@
+//! `[rt.<service>]`: real-time scheduling of each process, and `[recorder]`, `[bus]`.
+
+use serde::Serialize;
+
+use crate::reader::{Reader, Section};
+
+/// Real-time settings of one service.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct RtService {
+    /// SCHED_FIFO priority 1..=99; 0 keeps the normal scheduler.
+    pub priority: u32,
+    /// CPUs to pin the process to (empty: no pinning).
+    pub cpus: Vec<u64>,
+    /// Lock all memory (mlockall) so no page fault can stall the loop.
+    pub mlock: bool,
+    /// Refuse to start when the settings cannot be applied; false runs on with a warning (a
+    /// laptop or CI without RT privileges).
+    pub required: bool,
+}
+
+impl RtService {
+    /// Reads one `[rt.<service>]` with that service's defaults.
+    fn read(r: &mut Reader<'_>, priority: u32, mlock: bool, required: bool) -> Self {
+        Self {
+            priority: r.uint("priority", u64::from(priority), 0..=99) as u32,
+            cpus: r.uints("cpus", 0..=1023),
+            mlock: r.boolean("mlock", mlock),
+            required: r.boolean("required", required),
+        }
+    }
+}
+
+/// `[rt]`.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Rt {
+    /// flowrt-servo.
+    pub servo: RtService,
+    /// flowrt-camera.
+    pub camera: RtService,
+    /// flowrt-predictor.
+    pub predictor: RtService,
+    /// flowrt-policy.
+    pub policy: RtService,
+    /// flowrt-recorder.
+    pub recorder: RtService,
+    /// flowrt-ursim.
+    pub ursim: RtService,
+}
+
+impl Section for Rt {
+    fn read(r: &mut Reader<'_>) -> Self {
+        // The servo is the one hard-real-time process: it refuses to run without its guarantees
+        // unless told otherwise. The others run best-effort by default.
+        Self {
+            servo: r.section_with("servo", |r| RtService::read(r, 80, true, true)),
+            camera: r.section_with("camera", |r| RtService::read(r, 50, false, false)),
+            predictor: r.section_with("predictor", |r| RtService::read(r, 0, false, false)),
+            policy: r.section_with("policy", |r| RtService::read(r, 0, false, false)),
+            recorder: r.section_with("recorder", |r| RtService::read(r, 0, false, false)),
+            ursim: r.section_with("ursim", |r| RtService::read(r, 0, false, false)),
+        }
+    }
+}
+
+impl Rt {
+    /// Every service but the servo, with its name.
+    pub fn others(&self) -> [(&'static str, &RtService); 5] {
+        [
+            ("camera", &self.camera),
+            ("predictor", &self.predictor),
+            ("policy", &self.policy),
+            ("recorder", &self.recorder),
+            ("ursim", &self.ursim),
+        ]
+    }
+}
+
+/// `[recorder]`.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Recorder {
+    /// Directory of the MCAP episodes.
+    pub directory: String,
+    /// Whether `flowrt up` starts the recorder.
+    pub enabled: bool,
+}
+
+impl Section for Recorder {
+    fn read(r: &mut Reader<'_>) -> Self {
+        Self {
+            directory: r.string("directory", "recordings", true),
+            enabled: r.boolean("enabled", true),
+        }
+    }
+}
+
+/// `[bus]`.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Bus {
+    /// Prefix of every topic, so deployments (and tests) on one host stay apart.
+    pub namespace: String,
+}
+
+impl Section for Bus {
+    fn read(r: &mut Reader<'_>) -> Self {
+        let namespace = r.string("namespace", "flowrt", true);
+        if !namespace
+            .chars()
+            .all(|c| c.is_ascii_alphanumeric() || "_-".contains(c))
+        {
+            r.problem(
+                "namespace",
+                Some(&toml::Value::String(namespace.clone())),
+                "may hold only ASCII letters, digits, '_' and '-'",
+            );
+        }
+        Self { namespace }
+    }
+}

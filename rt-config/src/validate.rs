@@ -1,0 +1,117 @@
+//! Rules between fields: each one a contradiction a single key's range cannot catch.
+
+use crate::error::Problem;
+use crate::{Config, Model, RobotKind};
+
+/// The contract's largest chunk (`flowrt_runtime::msg::MAX_ACTIONS`; rt-config sits below the
+/// runtime, so the number is repeated here and a runtime test pins the two together).
+pub const MAX_ACTIONS: u32 = 32;
+
+fn push(problems: &mut Vec<Problem>, key: &str, value: impl ToString, message: String) {
+    problems.push(Problem {
+        key: key.to_owned(),
+        value: Some(value.to_string()),
+        message,
+    });
+}
+
+/// Appends a problem for every contradiction in `cfg`.
+pub fn check(cfg: &Config, problems: &mut Vec<Problem>) {
+    let c = &cfg.cadence;
+    if c.h_e > c.h_a {
+        let msg = format!(
+            "must be <= cadence.h_a ({}): a chunk cannot execute more actions than it holds",
+            c.h_a
+        );
+        push(problems, "cadence.h_e", c.h_e, msg);
+    }
+    if c.h_a % 4 != 0 || c.h_a > MAX_ACTIONS {
+        let msg = format!(
+            "must be a multiple of 4 (the diffusion UNet halves the horizon twice) and <= {MAX_ACTIONS}"
+        );
+        push(problems, "cadence.h_a", c.h_a, msg);
+    }
+    let window_ms = f64::from(c.h_e) * c.action_dt_ms;
+    if c.exec_latency_ms >= window_ms {
+        let msg = format!(
+            "must be shorter than cadence.h_e * cadence.action_dt_ms ({window_ms} ms): otherwise every action of a chunk is due before it can run"
+        );
+        push(problems, "cadence.exec_latency_ms", c.exec_latency_ms, msg);
+    }
+
+    let s = &cfg.servo;
+    if cfg.robot.kind == RobotKind::Ur {
+        let allowed: &[u32] = match cfg.robot.model {
+            Model::Ur5e => &[125, 500],
+            Model::Ur5 => &[125],
+        };
+        if !allowed.contains(&s.rate_hz) {
+            let msg = format!(
+                "a real {:?} streams RTDE at {allowed:?} Hz (robot.kind = \"ur\", robot.model = \"{}\"); use one of those",
+                cfg.robot.model,
+                crate::Choice::name(cfg.robot.model)
+            );
+            push(problems, "servo.rate_hz", s.rate_hz, msg);
+        }
+    }
+    for (axis, name) in ["x", "y", "z"].iter().enumerate() {
+        let (lo, hi) = (s.workspace_min_m[axis], s.workspace_max_m[axis]);
+        if lo >= hi {
+            let msg = format!(
+                "the workspace box is inverted or empty along {name}: servo.workspace_min_m[{axis}] = {lo} must be below servo.workspace_max_m[{axis}] = {hi}"
+            );
+            push(
+                problems,
+                "servo.workspace_min_m",
+                format!("{:?}", s.workspace_min_m),
+                msg,
+            );
+        }
+    }
+    if s.gripper_min_m > s.gripper_max_m {
+        let msg = format!("must be <= servo.gripper_max_m ({})", s.gripper_max_m);
+        push(problems, "servo.gripper_min_m", s.gripper_min_m, msg);
+    }
+    let period_ms = 1000.0 / f64::from(s.rate_hz);
+    if s.watchdog_ms < 2.0 * period_ms {
+        let msg = format!(
+            "must be at least two servo periods ({} ms at servo.rate_hz = {}), or one late tick stops the arm",
+            2.0 * period_ms,
+            s.rate_hz
+        );
+        push(problems, "servo.watchdog_ms", s.watchdog_ms, msg);
+    }
+
+    let servo_rt = &cfg.rt.servo;
+    if servo_rt.required {
+        for (name, other) in cfg.rt.others() {
+            let shared: Vec<u64> = other
+                .cpus
+                .iter()
+                .copied()
+                .filter(|c| servo_rt.cpus.contains(c))
+                .collect();
+            if !shared.is_empty() {
+                let msg = format!(
+                    "shares CPU {shared:?} with rt.servo.cpus while rt.servo.required = true; give the servo its own CPUs"
+                );
+                push(
+                    problems,
+                    &format!("rt.{name}.cpus"),
+                    format!("{:?}", other.cpus),
+                    msg,
+                );
+            }
+        }
+    }
+
+    for (name, cam) in [("agent", &cfg.cameras.agent), ("hand", &cfg.cameras.hand)] {
+        if cam.backend != crate::Backend::Synthetic && cam.device.is_empty() {
+            let msg = format!(
+                "cameras.{name}.backend = \"{}\" needs a device (a /dev/video path or a recording)",
+                crate::Choice::name(cam.backend)
+            );
+            push(problems, &format!("cameras.{name}.device"), "\"\"", msg);
+        }
+    }
+}
