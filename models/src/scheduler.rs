@@ -145,13 +145,38 @@ impl Scheduler {
         x0.broadcast_mul(&signal)? + noise.broadcast_mul(&sigma)?
     }
 
-    /// One reverse step from `sample` at timestep `t` given the predicted noise `eps`.
+    /// One reverse step from `sample` at timestep `t` given the predicted noise `eps`, drawing
+    /// the step's noise (DDPM, DDIM with eta > 0) from `rng`.
     pub fn step<R: Rng + ?Sized>(
         &self,
         eps: &Tensor,
         t: usize,
         sample: &Tensor,
         rng: &mut R,
+    ) -> Result<Tensor> {
+        self.step_inner(eps, t, sample, || {
+            randn(rng, sample.shape(), sample.device())
+        })
+    }
+
+    /// [`Scheduler::step`] with the step's standard normal noise given, to replay another
+    /// implementation's draws.
+    pub fn step_with_noise(
+        &self,
+        eps: &Tensor,
+        t: usize,
+        sample: &Tensor,
+        noise: &Tensor,
+    ) -> Result<Tensor> {
+        self.step_inner(eps, t, sample, || Ok(noise.clone()))
+    }
+
+    fn step_inner(
+        &self,
+        eps: &Tensor,
+        t: usize,
+        sample: &Tensor,
+        noise: impl FnOnce() -> Result<Tensor>,
     ) -> Result<Tensor> {
         let ab_t = self.alpha_bar(t)?;
         let prev = t as i64 - (self.cfg.num_train_timesteps / self.cfg.num_inference_steps) as i64;
@@ -183,16 +208,14 @@ impl Scheduler {
                 if t == 0 {
                     return Ok(mean);
                 }
-                let noise = randn(rng, sample.shape(), sample.device())?;
-                mean + (noise * variance.max(1e-20).sqrt())?
+                mean + (noise()? * variance.max(1e-20).sqrt())?
             }
             Sampler::Ddim { eta, .. } => {
                 let std = eta * variance.sqrt();
                 let direction = (eps * (1.0 - ab_prev - std * std).max(0.0).sqrt())?;
                 let prev_sample = ((x0 * ab_prev.sqrt())? + direction)?;
                 if eta > 0.0 {
-                    let noise = randn(rng, sample.shape(), sample.device())?;
-                    prev_sample + (noise * std)?
+                    prev_sample + (noise()? * std)?
                 } else {
                     Ok(prev_sample)
                 }
