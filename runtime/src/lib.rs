@@ -6,3 +6,5 @@ pub mod alloc;
 pub mod msg;
 pub mod rt;
 pub mod time;
+pub mod kinematics;
+pub mod rtde;
