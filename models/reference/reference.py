@@ -516,10 +516,11 @@ def scheduler_fixtures(g):
 
 
 def half_weights(module):
-    """Rounds parameters to f16 values (stored as f16) so fixtures stay small and exact."""
+    """Rounds parameters and buffers to f16 values (stored as f16) so fixtures stay small and exact."""
     with torch.no_grad():
-        for p in module.parameters():
-            p.copy_(p.half().float())
+        for t in module.state_dict().values():
+            if t.is_floating_point():
+                t.copy_(t.half().float())
     return {k: (v.half() if v.is_floating_point() else v).contiguous() for k, v in module.state_dict().items()}
 
 

@@ -147,3 +147,57 @@ fn losses_match_the_reference() {
     check("L_fc", &l.combined.reshape(1).unwrap(), &f["combined"]);
     check("L_flow", &l.total.reshape(1).unwrap(), &f["total"]);
 }
+
+#[test]
+fn policy_checkpoint_of_the_reference_loads_by_name_and_samples_the_same_actions() {
+    use flowrt_models::policy::{self, FlowPolicy, PolicyObs};
+    use flowrt_models::{flow_cnn, scheduler};
+    use rand::SeedableRng;
+
+    // models/reference/reference.py's small policy.
+    let vit = dinov2::Config {
+        img_size: 56,
+        patch_size: 14,
+        dim: 32,
+        depth: 1,
+        heads: 2,
+        mlp_ratio: 2,
+        layer_norm_eps: 1e-6,
+    };
+    let flow = flow_cnn::Config {
+        h_f: 4,
+        channels: vec![8, 16],
+        n_groups: 4,
+        out_dim: 16,
+    };
+    let mut cfg = policy::Config {
+        h_o: 2,
+        horizon: 8,
+        proprio_hidden: 16,
+        vit,
+        flow,
+        ..policy::Config::tiny()
+    };
+    cfg.unet = unet1d::Config {
+        down_dims: vec![16, 32],
+        diffusion_step_embed_dim: 16,
+        ..unet1d::Config::paper(7, cfg.global_cond_dim())
+    };
+    let ckpt = Checkpoint::load(fixture_path("policy_weights.safetensors"), &Device::Cpu).unwrap();
+    let policy = ckpt
+        .build(DType::F32, |vb| FlowPolicy::new(&cfg, vb))
+        .unwrap();
+    assert_eq!(ckpt.unused(), Vec::<String>::new());
+
+    let io = load("policy_io.safetensors");
+    let obs = PolicyObs {
+        agent: io["agent"].clone(),
+        hand: io["hand"].clone(),
+        proprio: io["proprio"].clone(),
+        flow: io["flow"].clone(),
+    };
+    let s = Scheduler::new(&scheduler::Config::ddim(5)).unwrap();
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(0);
+    let actions = policy.sample_from(&obs, &s, &io["x_T"], &mut rng).unwrap();
+    check("policy DDIM sample", &actions, &io["actions"]);
+}
