@@ -8,3 +8,4 @@ pub mod rt;
 pub mod time;
 pub mod kinematics;
 pub mod rtde;
+pub mod robot_program;

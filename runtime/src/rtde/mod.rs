@@ -11,16 +11,23 @@
 //! assert_eq!(decode(&buf[..n], Sender::Client), Ok(Message::RequestProtocolVersion { version: 2 }));
 //! ```
 
+mod client;
+pub mod dashboard;
 mod error;
 mod field_table;
 mod field_type;
 mod framer;
+pub mod modes;
 mod package;
 mod recipe;
+mod sample;
 
 #[cfg(test)]
 mod fuzz_tests;
 
+pub use client::{
+    Backoff, Client, ClientConfig, ClientCounters, ConnectError, LinkError, SendError,
+};
 pub use error::{DecodeCounters, DecodeError, DecodeErrorKind, EncodeError};
 pub use field_table::{BIT_REGISTERS, MAX_REGISTER, input_type, output_type};
 pub use field_type::{FieldType, Value};
@@ -30,3 +37,4 @@ pub use package::{
     PackageType, Sender, TextLevel, decode, encode, peek_size,
 };
 pub use recipe::{Recipe, SetupError};
+pub use sample::{RobotSample, SAMPLE_FIELDS};
