@@ -1,0 +1,160 @@
+//! The world the camera service drives: step it with the robot's TCP, render its views, check success.
+
+use crate::WorldError;
+use crate::config::{Task, WorldConfig};
+use crate::layout::initial_objects;
+use crate::objects::{ObjectKind, ObjectState};
+use crate::physics::Physics;
+use crate::render::Renderer;
+use crate::render::camera::Camera;
+use crate::table;
+use crate::tool::{PARKED_TCP, TcpPose, ToolPose};
+
+/// One episode of one task: objects, tool, cameras and renderer scratch.
+pub struct World {
+    task: Task,
+    physics: Physics,
+    tool: ToolPose,
+    agent_camera: Camera,
+    renderer: Renderer,
+    width_px: u32,
+    height_px: u32,
+}
+
+impl World {
+    /// Builds the start of an episode; errors name a bad task number or image size.
+    pub fn new(config: &WorldConfig) -> Result<Self, WorldError> {
+        let task = config.validate()?;
+        let tool = ToolPose::new(&PARKED_TCP, 0.0)?;
+        Ok(World {
+            task,
+            physics: Physics::new(initial_objects(task, config.scenario, config.seed)),
+            tool,
+            agent_camera: Camera::agent(config.width_px, config.height_px),
+            renderer: Renderer::new(config.width_px, config.height_px),
+            width_px: config.width_px,
+            height_px: config.height_px,
+        })
+    }
+
+    pub fn task(&self) -> Task {
+        self.task
+    }
+
+    /// Advances the world by `dt_s`, the tool moving from its last pose to `tcp` with the gripper
+    /// opening to `gripper_width_m`. The first step places the tool without sweeping it.
+    pub fn step(
+        &mut self,
+        tcp: &TcpPose,
+        gripper_width_m: f64,
+        dt_s: f64,
+    ) -> Result<(), WorldError> {
+        if !(dt_s.is_finite() && dt_s > 0.0 && dt_s <= 1.0) {
+            return Err(WorldError::StepPeriod { dt_s });
+        }
+        self.tool = ToolPose::new(tcp, gripper_width_m)?;
+        self.physics.step(&self.tool, dt_s as f32);
+        Ok(())
+    }
+
+    /// The task's objects; the first is the one the task moves (black box, or towel in task 5).
+    pub fn objects(&self) -> &[ObjectState] {
+        self.physics.objects()
+    }
+
+    /// The tool as it was last stepped to.
+    pub fn tool(&self) -> &ToolPose {
+        &self.tool
+    }
+
+    /// The black box is within [`table::SUCCESS_RADIUS_M`] of its goal (tasks 1-4), or the pea has
+    /// left the table (task 5).
+    pub fn success(&self) -> bool {
+        match self.task {
+            Task::WipePea => self.find(ObjectKind::Pea).is_some_and(|pea| !pea.on_table),
+            _ => self.distance_to_goal_m() <= table::SUCCESS_RADIUS_M,
+        }
+    }
+
+    /// How far the task is from done: the box's centre to its goal point (infinite once the box
+    /// has fallen off), or the pea's distance to the nearest table edge (0 once off).
+    pub fn distance_to_goal_m(&self) -> f32 {
+        match self.task.goal_is_left() {
+            Some(left) => {
+                let goal = if left {
+                    table::RED_GOAL_XY_M
+                } else {
+                    table::BLUE_GOAL_XY_M
+                };
+                match self.find(ObjectKind::BlackBox) {
+                    Some(b) if b.on_table => (b.x_m - goal[0]).hypot(b.y_m - goal[1]),
+                    _ => f32::INFINITY,
+                }
+            }
+            None => self.find(ObjectKind::Pea).map_or(0.0, |pea| {
+                if pea.on_table {
+                    table::distance_to_edge_m(pea.xy_m())
+                } else {
+                    0.0
+                }
+            }),
+        }
+    }
+
+    /// How deep the footprints of objects `a` and `b` (indices into [`World::objects`]) overlap.
+    pub fn overlap_m(&self, a: usize, b: usize) -> f32 {
+        self.physics.penetration_m(a, b)
+    }
+
+    /// Bytes an RGB8 view needs: width * height * 3.
+    pub fn rgb_len(&self) -> usize {
+        self.renderer.rgb_len()
+    }
+
+    /// Bytes the label image needs: width * height.
+    pub fn labels_len(&self) -> usize {
+        self.renderer.labels_len()
+    }
+
+    pub fn size_px(&self) -> (u32, u32) {
+        (self.width_px, self.height_px)
+    }
+
+    /// The fixed agent-view camera, to project base-frame points into its image.
+    pub fn agent_camera(&self) -> &Camera {
+        &self.agent_camera
+    }
+
+    /// The wrist camera where the tool is now.
+    pub fn hand_camera(&self) -> Camera {
+        Camera::hand(&self.tool, self.width_px, self.height_px)
+    }
+
+    /// Renders the agent view into `rgb` (RGB8, row-major, [`World::rgb_len`] bytes), e.g. a loan.
+    pub fn render_agent_view(&mut self, rgb: &mut [u8]) -> Result<(), WorldError> {
+        self.renderer
+            .rgb(&self.agent_camera, self.physics.objects(), &self.tool, rgb)
+    }
+
+    /// Renders the hand view into `rgb` (RGB8, row-major, [`World::rgb_len`] bytes).
+    pub fn render_hand_view(&mut self, rgb: &mut [u8]) -> Result<(), WorldError> {
+        let camera = self.hand_camera();
+        self.renderer
+            .rgb(&camera, self.physics.objects(), &self.tool, rgb)
+    }
+
+    /// Renders the agent view's ground-truth labels into `labels` ([`World::labels_len`] bytes):
+    /// [`ObjectKind::label`] where a task object is visible, 0 elsewhere (the gripper occludes).
+    pub fn render_agent_labels(&mut self, labels: &mut [u8]) -> Result<(), WorldError> {
+        self.renderer.labels(
+            &self.agent_camera,
+            self.physics.objects(),
+            &self.tool,
+            labels,
+        )
+    }
+
+    fn find(&self, kind: ObjectKind) -> Option<&ObjectState> {
+        self.objects().iter().find(|o| o.kind == kind)
+    }
+}
