@@ -9,3 +9,4 @@ pub mod time;
 pub mod kinematics;
 pub mod rtde;
 pub mod robot_program;
+pub mod motion;

@@ -1,0 +1,40 @@
+//! TCP pose and twist in the robot's base frame.
+
+use glam::{DQuat, DVec3};
+
+use super::rotation;
+
+/// Pose of the TCP in the base frame.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct TcpPose {
+    /// Position `[m]`.
+    pub position_m: DVec3,
+    /// Orientation (unit quaternion).
+    pub orientation: DQuat,
+}
+
+impl TcpPose {
+    /// From UR's pose vector `[x, y, z, rx, ry, rz]` (m, rotation vector in rad).
+    pub fn from_ur(pose: [f64; 6]) -> Self {
+        Self {
+            position_m: DVec3::new(pose[0], pose[1], pose[2]),
+            orientation: rotation::exp(DVec3::new(pose[3], pose[4], pose[5])),
+        }
+    }
+
+    /// UR's pose vector `[x, y, z, rx, ry, rz]` (m, rotation vector in rad, angle in `[0, pi]`).
+    pub fn to_ur(&self) -> [f64; 6] {
+        let p = self.position_m;
+        let r = rotation::log(self.orientation);
+        [p.x, p.y, p.z, r.x, r.y, r.z]
+    }
+}
+
+/// Velocity of the TCP in the base frame.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct TcpTwist {
+    /// Linear velocity `[m/s]`.
+    pub linear_m_s: DVec3,
+    /// Angular velocity `[rad/s]`.
+    pub angular_rad_s: DVec3,
+}
