@@ -115,9 +115,11 @@ impl Checkpoint {
             .lock()
             .unwrap_or_else(PoisonError::into_inner)
             .take();
+        // A model may probe names and fall back (BERT's optional `bert.` prefix): a miss only
+        // matters when the build fails.
         match (built, recorded) {
-            (Ok(m), None) => Ok(m),
-            (_, Some(e)) => Err(e),
+            (Ok(m), _) => Ok(m),
+            (Err(_), Some(e)) => Err(e),
             (Err(source), None) => Err(WeightsError::Build {
                 path: self.path.clone(),
                 source,
@@ -287,8 +289,13 @@ impl SimpleBackend for Seeded {
         candle_core::bail!("seeded initialisation needs the shape of `{name}`")
     }
 
-    fn contains_tensor(&self, _: &str) -> bool {
-        true
+    /// Only tensors already created: a model probing for optional names gets the plain layout.
+    fn contains_tensor(&self, name: &str) -> bool {
+        self.vars.as_ref().is_some_and(|v| {
+            v.lock()
+                .unwrap_or_else(PoisonError::into_inner)
+                .contains_key(name)
+        })
     }
 }
 
