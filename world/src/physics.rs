@@ -104,7 +104,7 @@ impl Physics {
             bodies.push(body);
             colliders.push(collider);
         }
-        Physics {
+        let mut physics = Physics {
             world,
             tool,
             fingers,
@@ -113,7 +113,10 @@ impl Physics {
             objects,
             last_tool: None,
             towel_grip_m: None,
-        }
+        };
+        // Report poses as the engine stores them from the start, so they only change on contact.
+        physics.refresh_states();
+        physics
     }
 
     /// The objects' current poses, in the order they were given.
@@ -167,38 +170,23 @@ impl Physics {
     }
 
     /// The table's part of the dynamics: Coulomb friction, the towel held by pressing fingertips,
-    /// and the pea carried by the towel. Objects are visited in order, and the towel precedes the pea.
+    /// and the pea carried by the towel. The towel comes first in `objects`, so the pea is given
+    /// the towel's velocity of this substep.
     fn apply_table_contact(&mut self, sample: &ToolSample, h_s: f32) {
-        let mut towel: Option<usize> = None;
         for i in 0..self.objects.len() {
             let object = self.objects[i];
             if !object.on_table {
                 continue;
             }
             let handle = self.bodies[i];
-            match object.kind {
-                ObjectKind::Towel => {
-                    towel = Some(i);
-                    if self.drag_towel(handle, &object, sample, h_s) {
-                        continue;
-                    }
-                }
-                ObjectKind::Pea => {
-                    if let Some(t) = towel.filter(|&t| self.objects[t].on_table) {
-                        let pea_xy = self.world.bodies[handle].translation();
-                        let towel_body = &self.world.bodies[self.bodies[t]];
-                        if contains(towel_body.position(), &self.objects[t], pea_xy) {
-                            let carried = towel_body.velocity_at_point(pea_xy);
-                            let pea = &mut self.world.bodies[handle];
-                            pea.set_linvel(carried, true);
-                            pea.set_angvel(0.0, true);
-                            continue;
-                        }
-                    }
-                }
-                ObjectKind::BlackBox | ObjectKind::RedBox => {}
+            let held = match object.kind {
+                ObjectKind::Towel => self.drag_towel(handle, &object, sample, h_s),
+                ObjectKind::Pea => self.ride_towel(i),
+                ObjectKind::BlackBox | ObjectKind::RedBox => false,
+            };
+            if !held {
+                coulomb_friction(&mut self.world.bodies[handle], object.kind, h_s);
             }
-            coulomb_friction(&mut self.world.bodies[handle], object.kind, h_s);
         }
     }
 
@@ -228,49 +216,69 @@ impl Physics {
         true
     }
 
-    /// Takes out of the simulation every object whose centre has crossed a table edge.
+    /// Moves the pea at `pea` with the towel under it; true while it lies on the towel.
+    fn ride_towel(&mut self, pea: usize) -> bool {
+        let Some(towel) = self.towel_under(pea) else {
+            return false;
+        };
+        let pea_body = self.bodies[pea];
+        let pea_xy = self.world.bodies[pea_body].translation();
+        let carried = self.world.bodies[self.bodies[towel]].velocity_at_point(pea_xy);
+        let body = &mut self.world.bodies[pea_body];
+        body.set_linvel(carried, true);
+        body.set_angvel(0.0, true);
+        true
+    }
+
+    /// The towel (index) the object at `index` lies on, if it lies on one still on the table.
+    fn towel_under(&self, index: usize) -> Option<usize> {
+        let xy = self.world.bodies[self.bodies[index]].translation();
+        self.objects.iter().enumerate().position(|(t, towel)| {
+            t != index
+                && towel.kind == ObjectKind::Towel
+                && towel.on_table
+                && contains(self.world.bodies[self.bodies[t]].position(), towel, xy)
+        })
+    }
+
+    /// Takes out of the simulation every object whose centre has crossed a table edge, and
+    /// whatever lies on a towel that goes over.
     fn drop_fallen(&mut self) {
-        for (i, object) in self.objects.iter_mut().enumerate() {
-            let body = &mut self.world.bodies[self.bodies[i]];
-            let xy = body.translation();
-            if object.on_table && !table::on_table([xy.x, xy.y]) {
-                object.on_table = false;
-                body.set_enabled(false);
-                if object.kind == ObjectKind::Towel {
-                    self.towel_grip_m = None;
+        for i in 0..self.objects.len() {
+            let xy = self.world.bodies[self.bodies[i]].translation();
+            if !self.objects[i].on_table || table::on_table([xy.x, xy.y]) {
+                continue;
+            }
+            if self.objects[i].kind == ObjectKind::Towel {
+                self.towel_grip_m = None;
+                let riders = (0..self.objects.len())
+                    .filter(|&r| self.objects[r].on_table && self.towel_under(r) == Some(i));
+                for rider in riders.collect::<Vec<_>>() {
+                    self.fall(rider);
                 }
             }
+            self.fall(i);
         }
     }
 
+    fn fall(&mut self, index: usize) {
+        self.objects[index].on_table = false;
+        self.world.bodies[self.bodies[index]].set_enabled(false);
+    }
+
+    /// Copies the engine's poses into `objects`; a fallen object keeps the pose it fell from.
     fn refresh_states(&mut self) {
-        let towel = self
-            .objects
-            .iter()
-            .position(|o| o.kind == ObjectKind::Towel);
         for i in 0..self.objects.len() {
-            if !self.objects[i].on_table {
-                continue;
-            }
             let pose = *self.world.bodies[self.bodies[i]].position();
-            let resting_on_towel = self.objects[i].kind == ObjectKind::Pea
-                && towel.is_some_and(|t| {
-                    self.objects[t].on_table
-                        && contains(
-                            self.world.bodies[self.bodies[t]].position(),
-                            &self.objects[t],
-                            pose.translation,
-                        )
-                });
+            let base_z_m = match self.towel_under(i) {
+                Some(_) if self.objects[i].on_table => ObjectKind::Towel.height_m(),
+                _ => table::TABLE_Z_M,
+            };
             let object = &mut self.objects[i];
             object.x_m = pose.translation.x;
             object.y_m = pose.translation.y;
             object.yaw_rad = pose.rotation.angle();
-            object.base_z_m = if resting_on_towel {
-                ObjectKind::Towel.height_m()
-            } else {
-                table::TABLE_Z_M
-            };
+            object.base_z_m = base_z_m;
         }
     }
 
