@@ -21,7 +21,8 @@ const WRIST_RGB: [u8; 3] = [125, 125, 132];
 /// Printed marks float this far above the table so depth testing keeps them on top of it.
 const DECAL_LIFT_M: f32 = 0.001;
 const DECAL_SIDES: usize = 16;
-const PEA_SIDES: usize = 10;
+/// The pea is drawn as a prism of this many sides.
+pub const PEA_SIDES: usize = 10;
 const WRIST_SIDES: usize = 12;
 /// Flat shading: a fixed light from above and to the robot's side.
 const AMBIENT: f32 = 0.45;
