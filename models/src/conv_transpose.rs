@@ -54,6 +54,9 @@ impl Module for ConvTranspose1d {
     /// (B, in, L) -> (B, out, (L - 1)·stride - 2·padding + k).
     fn forward(&self, x: &Tensor) -> Result<Tensor> {
         let (b, c, l) = x.dims3()?;
+        if l == 0 {
+            candle_core::bail!("ConvTranspose1d got an empty sequence");
+        }
         let k = self.kernel.dim(D::Minus1)?;
         let spread = if self.stride > 1 {
             let zeros = Tensor::zeros((b, c, l, self.stride - 1), x.dtype(), x.device())?;

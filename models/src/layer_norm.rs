@@ -1,5 +1,5 @@
-//! LayerNorm that records gradients when training: candle's fused kernel has no backward, so the
-//! fused path runs only when nothing in the call tracks gradients.
+//! LayerNorm and softmax that record gradients when training: candle's fused kernels have no
+//! backward, so they run only when nothing in the call tracks gradients.
 
 use candle_core::{D, Module, Result, Tensor};
 use candle_nn::VarBuilder;
