@@ -3,6 +3,7 @@
 //! crate alone.
 
 pub mod alloc;
+pub mod bus;
 pub mod msg;
 pub mod rt;
 pub mod time;

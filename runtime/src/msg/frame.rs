@@ -56,7 +56,8 @@ pub struct FrameHeader {
     pub height: u32,
     /// Bytes from one row to the next (>= width * bytes per pixel).
     pub stride_bytes: u32,
-    /// Frame counter of this camera, +1 per captured frame (a gap is a dropped frame).
+    /// +1 per published frame of this camera, set by the bus (a gap seen by a subscriber is a
+    /// frame it lost).
     pub seq: u64,
     /// When the exposure happened, CLOCK_MONOTONIC ns (driver timestamp where there is one).
     pub capture_ns: u64,
@@ -117,7 +118,7 @@ pub struct FlowHeader {
     pub width: u32,
     #[doc(hidden)]
     pub _pad: u32,
-    /// Publisher counter, +1 per flow message.
+    /// +1 per published flow, set by the bus.
     pub seq: u64,
     /// `seq` of the newest agent-view frame the prediction used.
     pub obs_seq: u64,

@@ -23,12 +23,15 @@ mod action;
 mod event;
 mod frame;
 mod robot;
+mod stamp;
 pub mod topic;
 
 pub use action::{ACTION_DIM, ActionChunk, ChunkFull, InferRequest, MAX_ACTIONS, ProducerTiming};
 pub use event::{EventKind, Reason, ServoEvent};
 pub use frame::{CameraId, FlowEncoding, FlowHeader, FrameHeader, PixelFormat};
 pub use robot::RobotState;
+pub use stamp::Stamp;
+pub use topic::Topic;
 
 /// Version of this contract; bump it on any change of a type's fields or meaning.
 ///

@@ -13,6 +13,7 @@ fn type_names_are_explicit_and_stable() {
             InferRequest::type_name(),
             RobotState::type_name(),
             ServoEvent::type_name(),
+            Stamp::type_name(),
         ]
     };
     assert_eq!(
@@ -23,7 +24,8 @@ fn type_names_are_explicit_and_stable() {
             "flowrt::ActionChunk",
             "flowrt::InferRequest",
             "flowrt::RobotState",
-            "flowrt::ServoEvent"
+            "flowrt::ServoEvent",
+            "flowrt::Stamp"
         ]
     );
 }

@@ -1,0 +1,101 @@
+//! What can go wrong on the bus, each variant naming the topic and what to check.
+
+use super::Bus;
+use crate::msg::Topic;
+
+/// A bus operation failed.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+pub enum BusError {
+    /// The iceoryx2 node could not be created.
+    #[error(
+        "cannot create the bus node: {0}; check that /dev/shm and /tmp/iceoryx2 are writable by this user"
+    )]
+    Node(String),
+    /// A topic's service could not be opened or created.
+    #[error(
+        "cannot open topic {topic}: {reason}; a process of another flowrt version may hold it, or /dev/shm is full (df -h /dev/shm)"
+    )]
+    Open {
+        /// The full topic name.
+        topic: String,
+        /// iceoryx2's error.
+        reason: String,
+    },
+    /// A port could not be created.
+    #[error(
+        "cannot create a {port} on topic {topic}: {reason}; too many processes may be attached to it"
+    )]
+    Port {
+        /// "publisher", "subscriber", "notifier" or "listener".
+        port: &'static str,
+        /// The full topic name.
+        topic: String,
+        /// iceoryx2's error.
+        reason: String,
+    },
+    /// No sample could be loaned (all in flight): a subscriber holds too many.
+    #[error("cannot loan a sample on topic {topic}: {reason}")]
+    Loan {
+        /// The full topic name.
+        topic: String,
+        /// iceoryx2's error.
+        reason: String,
+    },
+    /// A slice larger than the publisher was created for.
+    #[error(
+        "topic {topic}: a payload of {len} bytes exceeds the publisher's {max} bytes; create it with a larger max_len"
+    )]
+    TooLarge {
+        /// The full topic name.
+        topic: String,
+        /// Requested bytes.
+        len: usize,
+        /// The maximum.
+        max: usize,
+    },
+    /// Sending failed.
+    #[error("cannot send on topic {topic}: {reason}")]
+    Send {
+        /// The full topic name.
+        topic: String,
+        /// iceoryx2's error.
+        reason: String,
+    },
+    /// Receiving failed.
+    #[error("cannot receive on topic {topic}: {reason}")]
+    Receive {
+        /// The full topic name.
+        topic: String,
+        /// iceoryx2's error.
+        reason: String,
+    },
+    /// Waiting on a topic's event failed.
+    #[error("cannot wait for a notification: {0}")]
+    Wait(String),
+}
+
+impl BusError {
+    pub(super) fn open(bus: &Bus, topic: Topic, e: impl std::fmt::Debug) -> Self {
+        BusError::Open {
+            topic: full_name(bus, topic),
+            reason: format!("{e:?}"),
+        }
+    }
+
+    pub(super) fn port(
+        bus: &Bus,
+        topic: Topic,
+        port: &'static str,
+        e: impl std::fmt::Debug,
+    ) -> Self {
+        BusError::Port {
+            port,
+            topic: full_name(bus, topic),
+            reason: format!("{e:?}"),
+        }
+    }
+}
+
+pub(super) fn full_name(bus: &Bus, topic: Topic) -> String {
+    format!("{}/{}", bus.namespace(), topic.name)
+}

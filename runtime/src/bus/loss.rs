@@ -1,0 +1,47 @@
+//! Counting samples a subscriber lost, from gaps in each publisher's sequence numbers.
+//!
+//! A gap before the first sample received from a publisher is not counted: the subscriber cannot
+//! tell samples sent before it connected from samples it lost.
+
+use iceoryx2::identifiers::UniquePublisherId;
+
+/// Publishers tracked at once; a topic has at most a handful (see `msg::topic`).
+const TRACKED: usize = 8;
+
+/// Last sequence number seen per publisher, in a fixed array (no allocation on receive).
+#[derive(Debug, Default)]
+pub struct LossCounter {
+    last: [Option<(UniquePublisherId, u64)>; TRACKED],
+    lost: u64,
+    next_slot: usize,
+}
+
+impl LossCounter {
+    /// Books a sample `seq` from `publisher`; returns how many of its samples were skipped.
+    pub fn observe(&mut self, publisher: UniquePublisherId, seq: u64) -> u64 {
+        let slot = self
+            .last
+            .iter()
+            .position(|e| matches!(e, Some((p, _)) if *p == publisher));
+        let gap = match slot {
+            Some(i) => {
+                let prev = self.last[i].map_or(0, |(_, s)| s);
+                self.last[i] = Some((publisher, seq));
+                seq.saturating_sub(prev + 1)
+            }
+            None => {
+                // A publisher seen for the first time: what it sent before we joined is not lost.
+                self.last[self.next_slot] = Some((publisher, seq));
+                self.next_slot = (self.next_slot + 1) % TRACKED;
+                0
+            }
+        };
+        self.lost += gap;
+        gap
+    }
+
+    /// Samples lost so far.
+    pub fn lost(&self) -> u64 {
+        self.lost
+    }
+}
