@@ -1,0 +1,3 @@
+//! Library code of flowrt's services, shared by their binaries and the integration tests.
+
+pub mod ursim;

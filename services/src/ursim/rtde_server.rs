@@ -1,0 +1,365 @@
+//! The RTDE server: one session per client, with setup replies, input recipes written into the
+//! registers, input ownership across clients (IN_USE), and garbage answered and counted.
+
+use super::outputs::Source;
+use super::registers::{Register, parse_register};
+use super::sim::Sim;
+use flowrt_runtime::rtde::{
+    DecodeError, Framer, MAX_PACKAGE_LEN, Message, PROTOCOL_VERSION, Recipe, Sender, TextLevel,
+    decode, encode, input_type,
+};
+use std::io::Write;
+use std::net::{Shutdown, TcpStream};
+use std::sync::atomic::Ordering;
+use std::sync::mpsc;
+use std::sync::{Arc, Mutex};
+use std::time::Instant;
+
+/// One package on its way out, held back until `due` (injected delay).
+pub struct Outgoing {
+    pub due: Instant,
+    pub bytes: Vec<u8>,
+}
+
+/// An output recipe and where each of its fields comes from.
+pub struct OutputRecipe {
+    pub recipe: Recipe,
+    pub sources: Vec<Source>,
+    /// Sent every this many controller periods (500 Hz / 125 Hz = 4 ...).
+    pub every_ticks: u64,
+}
+
+struct InputRecipe {
+    recipe: Recipe,
+    /// `None` for inputs the simulator accepts but does not model (speed slider, outputs).
+    targets: Vec<Option<Register>>,
+}
+
+#[derive(Default)]
+pub struct SessionState {
+    pub started: bool,
+    pub outputs: Vec<OutputRecipe>,
+    inputs: Vec<InputRecipe>,
+}
+
+/// One connected client, shared by its reader thread, its writer thread and the clock.
+pub struct Session {
+    pub id: u64,
+    stream: TcpStream,
+    tx: Mutex<mpsc::Sender<Outgoing>>,
+    pub state: Mutex<SessionState>,
+}
+
+impl Session {
+    /// Queues `bytes` behind the injected delay.
+    pub fn send(&self, sim: &Sim, bytes: Vec<u8>) {
+        let due = Instant::now() + sim.faults().next_delay();
+        if let Ok(tx) = self.tx.lock() {
+            // A closed channel means the writer is gone and the session is ending anyway.
+            let _ = tx.send(Outgoing { due, bytes });
+        }
+    }
+
+    pub fn close(&self) {
+        let _ = self.stream.shutdown(Shutdown::Both);
+    }
+
+    fn reply(&self, sim: &Sim, msg: &Message<'_>) {
+        let mut buf = vec![0u8; MAX_PACKAGE_LEN];
+        match encode(msg, &mut buf) {
+            Ok(n) => {
+                buf.truncate(n);
+                self.send(sim, buf);
+            }
+            Err(e) => tracing::error!(session = self.id, error = %e, "cannot encode a reply"),
+        }
+    }
+
+    pub fn text_message(&self, sim: &Sim, level: TextLevel, message: &str) {
+        let mut end = message.len().min(255);
+        while !message.is_char_boundary(end) {
+            end -= 1;
+        }
+        let message = &message[..end];
+        self.reply(
+            sim,
+            &Message::Text {
+                message,
+                source: "flowrt-ursim",
+                level: level as u8,
+            },
+        );
+    }
+}
+
+/// Serves one accepted connection until it closes.
+pub fn serve(sim: Arc<Sim>, stream: TcpStream) {
+    let id = sim.next_session_id();
+    let peer = stream.peer_addr().ok();
+    let (Ok(reader), Ok(writer)) = (stream.try_clone(), stream.try_clone()) else {
+        tracing::warn!(
+            ?peer,
+            "cannot clone an RTDE socket; dropping the connection"
+        );
+        return;
+    };
+    let _ = stream.set_nodelay(true);
+    let (tx, rx) = mpsc::channel::<Outgoing>();
+    let session = Arc::new(Session {
+        id,
+        stream,
+        tx: Mutex::new(tx),
+        state: Mutex::new(SessionState::default()),
+    });
+    sim.add_session(session.clone());
+    tracing::info!(session = id, ?peer, "RTDE client connected");
+    let writer_thread = std::thread::spawn(move || write_loop(writer, rx));
+    read_loop(&sim, &session, reader);
+    sim.remove_session(id);
+    session.close();
+    drop(session);
+    let _ = writer_thread.join();
+    tracing::info!(session = id, ?peer, "RTDE client gone");
+}
+
+fn write_loop(mut stream: TcpStream, rx: mpsc::Receiver<Outgoing>) {
+    for out in rx {
+        let now = Instant::now();
+        if out.due > now {
+            std::thread::sleep(out.due - now);
+        }
+        if stream.write_all(&out.bytes).is_err() {
+            let _ = stream.shutdown(Shutdown::Both);
+            return;
+        }
+    }
+}
+
+fn read_loop(sim: &Sim, session: &Session, mut stream: TcpStream) {
+    let mut framer = Framer::new();
+    loop {
+        match framer.fill(&mut stream) {
+            Ok(0) => return,
+            Ok(_) => {}
+            Err(e) if e.kind() == std::io::ErrorKind::Interrupted => continue,
+            Err(_) => return,
+        }
+        loop {
+            match framer.next_package() {
+                Ok(Some(package)) => match decode(package, Sender::Client) {
+                    Ok(msg) => handle(sim, session, &msg),
+                    Err(e) => garbage(sim, session, &e),
+                },
+                Ok(None) => break,
+                Err(e) => {
+                    // The stream cannot be split any more: say why, then hang up on this client only.
+                    garbage(sim, session, &e);
+                    session.close();
+                    return;
+                }
+            }
+        }
+    }
+}
+
+fn garbage(sim: &Sim, session: &Session, e: &DecodeError) {
+    sim.counters.garbage.fetch_add(1, Ordering::Relaxed);
+    tracing::warn!(session = session.id, error = %e, "malformed RTDE package");
+    session.text_message(sim, TextLevel::Error, &e.to_string());
+}
+
+/// Splits a setup name list, tolerating the trailing comma some clients send.
+fn split_names(names: &str) -> Vec<&str> {
+    let mut v: Vec<&str> = names.split(',').map(str::trim).collect();
+    if v.last() == Some(&"") {
+        v.pop();
+    }
+    v
+}
+
+fn handle(sim: &Sim, session: &Session, msg: &Message<'_>) {
+    let Ok(mut state) = session.state.lock() else {
+        return;
+    };
+    match *msg {
+        Message::RequestProtocolVersion { version } => {
+            session.reply(
+                sim,
+                &Message::ProtocolVersionReply {
+                    accepted: version == PROTOCOL_VERSION,
+                },
+            );
+        }
+        Message::GetControllerVersion => {
+            session.reply(sim, &Message::ControllerVersion(sim.version()));
+        }
+        Message::Text {
+            message,
+            source,
+            level,
+        } => {
+            tracing::info!(
+                session = session.id,
+                message,
+                source,
+                level,
+                "RTDE client message"
+            );
+        }
+        Message::SetupOutputs {
+            frequency_hz,
+            names,
+        } => {
+            let names = split_names(names);
+            let resolved: Vec<_> = names.iter().map(|n| Source::resolve(n)).collect();
+            let types = type_list(
+                resolved
+                    .iter()
+                    .map(|r| r.map(|(_, t)| t.name()).unwrap_or("NOT_FOUND")),
+            );
+            let max_hz = sim.version().max_frequency_hz();
+            let valid = !names.is_empty()
+                && resolved.iter().all(Option::is_some)
+                && state.outputs.len() < 255;
+            if !(frequency_hz > 0.0 && frequency_hz <= max_hz) {
+                session.text_message(
+                    sim,
+                    TextLevel::Error,
+                    &format!("output frequency {frequency_hz} Hz is outside (0, {max_hz}]"),
+                );
+                session.reply(
+                    sim,
+                    &Message::SetupOutputsReply {
+                        recipe_id: 0,
+                        types: &types,
+                    },
+                );
+            } else if !valid {
+                session.reply(
+                    sim,
+                    &Message::SetupOutputsReply {
+                        recipe_id: 0,
+                        types: &types,
+                    },
+                );
+            } else {
+                let (sources, field_types) = resolved.into_iter().flatten().unzip();
+                let recipe_id = state.outputs.len() as u8 + 1;
+                let every_ticks = ((max_hz / frequency_hz).round() as u64).max(1);
+                state.outputs.push(OutputRecipe {
+                    recipe: Recipe::new(recipe_id, field_types),
+                    sources,
+                    every_ticks,
+                });
+                session.reply(
+                    sim,
+                    &Message::SetupOutputsReply {
+                        recipe_id,
+                        types: &types,
+                    },
+                );
+            }
+        }
+        Message::SetupInputs { names } => {
+            let names = split_names(names);
+            let answers: Vec<_> = names
+                .iter()
+                .map(|n| match input_type(n) {
+                    None => Err("NOT_FOUND"),
+                    Some(_) if !sim.may_claim(n, session.id) => Err("IN_USE"),
+                    Some(t) => Ok(t),
+                })
+                .collect();
+            let types = type_list(
+                answers
+                    .iter()
+                    .map(|a| a.map(|t| t.name()).unwrap_or_else(|e| e)),
+            );
+            if names.is_empty() || answers.iter().any(Result::is_err) || state.inputs.len() >= 255 {
+                session.reply(
+                    sim,
+                    &Message::SetupInputsReply {
+                        recipe_id: 0,
+                        types: &types,
+                    },
+                );
+                return;
+            }
+            for n in &names {
+                sim.claim(n, session.id);
+            }
+            let recipe_id = state.inputs.len() as u8 + 1;
+            let targets = names
+                .iter()
+                .map(|n| parse_register(n).map(|(_, r)| r))
+                .collect();
+            let recipe = Recipe::new(recipe_id, answers.into_iter().flatten().collect());
+            state.inputs.push(InputRecipe { recipe, targets });
+            session.reply(
+                sim,
+                &Message::SetupInputsReply {
+                    recipe_id,
+                    types: &types,
+                },
+            );
+        }
+        Message::Start => {
+            state.started = true;
+            session.reply(sim, &Message::StartReply { accepted: true });
+        }
+        Message::Pause => {
+            state.started = false;
+            session.reply(sim, &Message::PauseReply { accepted: true });
+        }
+        Message::Data { recipe_id, payload } => {
+            let Some(input) = state.inputs.get(usize::from(recipe_id).wrapping_sub(1)) else {
+                sim.counters.garbage.fetch_add(1, Ordering::Relaxed);
+                session.text_message(
+                    sim,
+                    TextLevel::Error,
+                    &format!("data package for unknown input recipe {recipe_id}"),
+                );
+                return;
+            };
+            let mut values = Vec::with_capacity(input.targets.len());
+            match input
+                .recipe
+                .decode(recipe_id, payload, |i, v| values.push((i, v)))
+            {
+                Ok(()) => sim.write_inputs(
+                    values
+                        .into_iter()
+                        .filter_map(|(i, v)| input.targets[i].map(|r| (r, v))),
+                ),
+                Err(e) => garbage(sim, session, &e),
+            }
+        }
+        // Reply packages make no sense from a client; the decoder only yields them for the controller.
+        _ => {
+            sim.counters.garbage.fetch_add(1, Ordering::Relaxed);
+            session.text_message(sim, TextLevel::Error, "unexpected package from a client");
+        }
+    }
+}
+
+fn type_list<'a>(types: impl Iterator<Item = &'a str>) -> String {
+    types.collect::<Vec<_>>().join(",")
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn trailing_commas_and_spaces_are_tolerated() {
+        assert_eq!(
+            split_names("timestamp,actual_q,"),
+            ["timestamp", "actual_q"]
+        );
+        assert_eq!(
+            split_names("timestamp, actual_q"),
+            ["timestamp", "actual_q"]
+        );
+        assert!(split_names("").is_empty());
+    }
+}
