@@ -66,6 +66,50 @@ fn every_policy_parameter_gets_a_gradient_and_dinov2_none() {
 }
 
 #[test]
+fn a_few_adamw_steps_lower_the_flow_loss_on_a_fixed_batch() {
+    use candle_nn::{AdamW, Optimizer, ParamsAdamW};
+    let dev = Device::Cpu;
+    let mut rng = ChaCha8Rng::seed_from_u64(5);
+    let cfg = flow_predictor::Config {
+        h_f: 4,
+        depth: 1,
+        ..flow_predictor::Config::tiny()
+    };
+    let vars = TrainableVars::new(6);
+    let model = FlowPredictor::new(&cfg, vars.var_builder(DType::F32, &dev)).unwrap();
+    let (h, w) = cfg.image_size;
+    let frames = randn(&mut rng, (1, cfg.h_o, 3, h, w), &dev).unwrap();
+    let instr = randn(&mut rng, (1, cfg.instr_dim), &dev).unwrap();
+    let (mh, mw) = cfg.mask_size;
+    let target = randn(&mut rng, (1, cfg.h_f, mh, mw), &dev)
+        .unwrap()
+        .gt(0.0)
+        .unwrap()
+        .to_dtype(DType::F32)
+        .unwrap();
+    let params = vars.vars().into_iter().map(|(_, v)| v).collect();
+    let mut opt = AdamW::new(
+        params,
+        ParamsAdamW {
+            lr: 1e-3,
+            ..Default::default()
+        },
+    )
+    .unwrap();
+    let loss = || {
+        flow_loss(&model.predict(&frames, &instr).unwrap(), &target, ALPHA)
+            .unwrap()
+            .total
+    };
+    let first = loss().to_scalar::<f32>().unwrap();
+    for _ in 0..5 {
+        opt.backward_step(&loss()).unwrap();
+    }
+    let last = loss().to_scalar::<f32>().unwrap();
+    assert!(last < first, "loss went from {first} to {last}");
+}
+
+#[test]
 fn every_predictor_parameter_gets_a_gradient() {
     let dev = Device::Cpu;
     let mut rng = ChaCha8Rng::seed_from_u64(3);

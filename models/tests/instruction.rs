@@ -78,6 +78,24 @@ fn bert_directory_gives_mean_pooled_embeddings() {
 }
 
 #[test]
+fn a_hugging_face_checkpoint_with_the_bert_prefix_loads_the_same_model() {
+    let dir = tempfile::tempdir().unwrap();
+    write_bert(dir.path());
+    let plain = InstructionEncoder::from_bert_dir(dir.path(), &Device::Cpu).unwrap();
+    let path = dir.path().join("model.safetensors");
+    let tensors = candle_core::safetensors::load(&path, &Device::Cpu).unwrap();
+    let prefixed = tensors
+        .into_iter()
+        .map(|(k, v)| (format!("bert.{k}"), v))
+        .collect();
+    flowrt_models::weights::save(&prefixed, &path).unwrap();
+    let hf = InstructionEncoder::from_bert_dir(dir.path(), &Device::Cpu).unwrap();
+    let text = "wipe the red point";
+    let (a, b) = (plain.embed(text).unwrap(), hf.embed(text).unwrap());
+    assert_eq!(a.to_vec2::<f32>().unwrap(), b.to_vec2::<f32>().unwrap());
+}
+
+#[test]
 fn a_missing_bert_file_names_the_path() {
     let dir = tempfile::tempdir().unwrap();
     write_bert(dir.path());
