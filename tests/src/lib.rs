@@ -1,1 +1,34 @@
-//! placeholder
+//! Helpers for the integration tests that start flowrt's real binaries.
+
+pub mod ursim;
+
+use std::net::TcpListener;
+use std::path::PathBuf;
+use std::process::Child;
+
+/// A binary of this workspace as `cargo build --release` leaves it: next to the `deps/` folder the
+/// test executable runs from (`target/release/NAME`).
+pub fn bin(name: &str) -> PathBuf {
+    let exe = std::env::current_exe().expect("the test executable knows its own path");
+    let deps = exe.parent().expect("the test executable lies in target/<profile>/deps");
+    let dir = if deps.ends_with("deps") { deps.parent().unwrap_or(deps) } else { deps };
+    let path = dir.join(name);
+    assert!(path.exists(), "{} is missing: run `cargo build --release --workspace` first", path.display());
+    path
+}
+
+/// A TCP port on 127.0.0.1 that was free a moment ago (the OS hands out a fresh one each time).
+pub fn free_port() -> u16 {
+    let listener = TcpListener::bind("127.0.0.1:0").expect("binding an ephemeral port on loopback");
+    listener.local_addr().expect("a bound listener has an address").port()
+}
+
+/// A child process that is killed and reaped when dropped, so a failing test leaves nothing behind.
+pub struct KillOnDrop(pub Child);
+
+impl Drop for KillOnDrop {
+    fn drop(&mut self) {
+        let _ = self.0.kill();
+        let _ = self.0.wait();
+    }
+}
