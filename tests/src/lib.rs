@@ -1,6 +1,5 @@
 //! Helpers for the integration tests that start flowrt's real binaries.
 
-pub mod ursim;
 
 use std::net::TcpListener;
 use std::path::PathBuf;
@@ -10,17 +9,30 @@ use std::process::Child;
 /// test executable runs from (`target/release/NAME`).
 pub fn bin(name: &str) -> PathBuf {
     let exe = std::env::current_exe().expect("the test executable knows its own path");
-    let deps = exe.parent().expect("the test executable lies in target/<profile>/deps");
-    let dir = if deps.ends_with("deps") { deps.parent().unwrap_or(deps) } else { deps };
+    let deps = exe
+        .parent()
+        .expect("the test executable lies in target/<profile>/deps");
+    let dir = if deps.ends_with("deps") {
+        deps.parent().unwrap_or(deps)
+    } else {
+        deps
+    };
     let path = dir.join(name);
-    assert!(path.exists(), "{} is missing: run `cargo build --release --workspace` first", path.display());
+    assert!(
+        path.exists(),
+        "{} is missing: run `cargo build --release --workspace` first",
+        path.display()
+    );
     path
 }
 
 /// A TCP port on 127.0.0.1 that was free a moment ago (the OS hands out a fresh one each time).
 pub fn free_port() -> u16 {
     let listener = TcpListener::bind("127.0.0.1:0").expect("binding an ephemeral port on loopback");
-    listener.local_addr().expect("a bound listener has an address").port()
+    listener
+        .local_addr()
+        .expect("a bound listener has an address")
+        .port()
 }
 
 /// A child process that is killed and reaped when dropped, so a failing test leaves nothing behind.
@@ -31,4 +43,16 @@ impl Drop for KillOnDrop {
         let _ = self.0.kill();
         let _ = self.0.wait();
     }
+}
+
+/// A `Command` for a workspace binary (see [`bin`]).
+pub fn command(name: &str) -> std::process::Command {
+    std::process::Command::new(bin(name))
+}
+
+/// A bus namespace no other test (or test process) uses.
+pub fn unique_namespace(test: &str) -> String {
+    use std::sync::atomic::{AtomicU32, Ordering};
+    static N: AtomicU32 = AtomicU32::new(0);
+    format!("t{}_{}_{test}", std::process::id(), N.fetch_add(1, Ordering::Relaxed))
 }
