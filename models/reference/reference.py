@@ -13,6 +13,7 @@ Writes small safetensors fixtures into models/tests/fixtures/ that the Rust test
 - ViT: DINOv2's block (timm layout, LayerScale, eps 1e-6) and interpolate_pos_encoding (bicubic,
   +0.1 offset in the scale factor), at ViT-S/14 width with a reduced depth.
 - Losses: Eqs. 6-11 of the paper, the OR in the same log-space form as the Rust code.
+- Flow predictor: the transformer over frame patches and the instruction token.
 - Policy: the flow-conditioned policy (DINOv2 CLS of two views, flow CNN, proprio MLP, UNet,
   min-max normalizers as buffers) whose state_dict the Rust FlowPolicy loads by name.
 """
@@ -354,7 +355,7 @@ LOG_FLOOR = 1e-30
 
 
 def softplus(x):
-    return torch.where(x < -15.0, torch.exp(torch.clamp(x, max=-15.0)), F.relu(x) + torch.log1p(torch.exp(-x.abs())))
+    return F.relu(x) + torch.log1p(torch.exp(-x.abs()))
 
 
 def focal_weighted(p, y, bce):
@@ -463,6 +464,41 @@ class FlowPolicy(nn.Module):
             eps = self.model(x, t.expand(x.shape[0]).float(), cond)
             x = scheduler.step(eps, t, x).prev_sample
         return self.normalizer.action.unnormalize(x)
+
+
+# ---------------------------------------------------------------- the object-flow predictor
+
+
+class FlowPredictor(nn.Module):
+    """Patch tokens of h_o frames + an instruction token through DINOv2 blocks; a linear head
+    turns each token of the newest frame into h_f x (mask pixels per patch) logits."""
+
+    def __init__(self, image_size, patch_size, dim, depth, heads, mlp_ratio, h_o, h_f, mask_size, instr_dim):
+        super().__init__()
+        self.grid = (image_size[0] // patch_size, image_size[1] // patch_size)
+        gh, gw = self.grid
+        self.h_f = h_f
+        self.per_patch = (mask_size[0] // gh, mask_size[1] // gw)
+        self.patch_embed = PatchEmbed(patch_size, dim)
+        self.pos_embed = nn.Parameter(torch.randn(1, gh * gw, dim) * 0.02)
+        self.time_embed = nn.Parameter(torch.randn(1, h_o, 1, dim) * 0.02)
+        self.instr_proj = nn.Linear(instr_dim, dim)
+        self.blocks = nn.ModuleList([Block(dim, heads, mlp_ratio) for _ in range(depth)])
+        self.norm = nn.LayerNorm(dim, eps=1e-6)
+        self.head = nn.Linear(dim, h_f * self.per_patch[0] * self.per_patch[1])
+
+    def forward(self, frames, instr):
+        B, h_o = frames.shape[:2]
+        (gh, gw), (ph, pw) = self.grid, self.per_patch
+        x = self.patch_embed(frames.flatten(0, 1))
+        n = x.shape[1]
+        x = (x.view(B, h_o, n, -1) + self.pos_embed.unsqueeze(0) + self.time_embed).reshape(B, h_o * n, -1)
+        x = torch.cat([self.instr_proj(instr).unsqueeze(1), x], dim=1)
+        for blk in self.blocks:
+            x = blk(x)
+        newest = self.norm(x[:, 1 + (h_o - 1) * n :])
+        y = self.head(newest).view(B, gh, gw, self.h_f, ph, pw).permute(0, 3, 1, 4, 2, 5)
+        return y.reshape(B, self.h_f, gh * ph, gw * pw)
 
 
 # ---------------------------------------------------------------- fixtures
@@ -576,6 +612,9 @@ def main():
 
     # Losses on random logits and masks.
     logits = torch.randn(2, 4, 6, 5, generator=g) * 3
+    # Pixels predicted absent in every frame: the OR's series branch (sum of softplus < 0.01).
+    logits[:, :, 0, :] = -8.0
+    logits[0, :, 1, :2] = -12.0
     target = (torch.rand(2, 4, 6, 5, generator=g) > 0.6).float()
     total, l_ff, l_fc = flow_loss(logits, target)
     save_file(
@@ -615,6 +654,22 @@ def main():
     actions = policy.denoise(agent, hand, proprio, flow, sched, x_t).contiguous()
     save_file(policy_w, os.path.join(OUT, "policy_weights.safetensors"))
     save_file({"agent": agent.half(), "hand": hand.half(), "proprio": proprio, "flow": flow, "x_T": x_t, "actions": actions}, os.path.join(OUT, "policy_io.safetensors"))
+
+    # The flow predictor at a reduced size (non-square frames and masks).
+    predictor = FlowPredictor(
+        image_size=(32, 40), patch_size=8, dim=32, depth=2, heads=2, mlp_ratio=2, h_o=2, h_f=3, mask_size=(8, 10), instr_dim=12
+    ).eval()
+    with torch.no_grad():
+        for m in predictor.modules():
+            if isinstance(m, LayerScale):
+                m.gamma.normal_(1.0, 0.3, generator=g)
+    predictor_w = half_weights(predictor)
+    frames = f16_exact(torch.randn(2, 2, 3, 32, 40, generator=g))
+    instr = torch.randn(2, 12, generator=g)
+    with torch.no_grad():
+        logits = predictor(frames, instr).contiguous()
+    save_file(predictor_w, os.path.join(OUT, "predictor_weights.safetensors"))
+    save_file({"frames": frames.half(), "instr": instr, "logits": logits}, os.path.join(OUT, "predictor_io.safetensors"))
 
     total = sum(os.path.getsize(os.path.join(OUT, f)) for f in os.listdir(OUT))
     print(f"fixtures: {total / 1e6:.2f} MB in {OUT}")

@@ -201,3 +201,32 @@ fn policy_checkpoint_of_the_reference_loads_by_name_and_samples_the_same_actions
     let actions = policy.sample_from(&obs, &s, &io["x_T"], &mut rng).unwrap();
     check("policy DDIM sample", &actions, &io["actions"]);
 }
+
+#[test]
+fn flow_predictor_matches_the_reference() {
+    use flowrt_models::flow_predictor::{self, FlowPredictor};
+    let cfg = flow_predictor::Config {
+        image_size: (32, 40),
+        patch_size: 8,
+        dim: 32,
+        depth: 2,
+        heads: 2,
+        mlp_ratio: 2,
+        h_o: 2,
+        h_f: 3,
+        mask_size: (8, 10),
+        instr_dim: 12,
+    };
+    let ckpt =
+        Checkpoint::load(fixture_path("predictor_weights.safetensors"), &Device::Cpu).unwrap();
+    let model = ckpt
+        .build(DType::F32, |vb| FlowPredictor::new(&cfg, vb))
+        .unwrap();
+    assert_eq!(ckpt.unused(), Vec::<String>::new());
+    let io = load("predictor_io.safetensors");
+    check(
+        "flow predictor",
+        &model.predict(&io["frames"], &io["instr"]).unwrap(),
+        &io["logits"],
+    );
+}
