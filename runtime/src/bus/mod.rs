@@ -74,6 +74,9 @@ impl BusBuilder {
 
     /// Creates the node and reclaims what dead nodes left behind.
     pub fn create(self) -> Result<Bus, BusError> {
+        // iceoryx2 warns on stderr that it runs on its built-in defaults, which is what flowrt
+        // wants; keep its own logger to errors unless IOX2_LOG_LEVEL asks for more.
+        set_log_level_from_env_or(LogLevel::Error);
         let node_name = NodeName::new(&self.name)
             .map_err(|e| BusError::Node(format!("invalid node name {:?}: {e:?}", self.name)))?;
         // flowrt's services handle SIGINT/SIGTERM themselves (the arm stops first).
