@@ -312,11 +312,20 @@ impl Client {
     /// Returns whether a new one arrived. Malformed packages are counted and skipped; a stream
     /// that can no longer be split into packages is an error.
     pub fn poll(&mut self) -> Result<bool, LinkError> {
+        self.poll_each(|_| {})
+    }
+
+    /// [`Client::poll`], handing every state package read to `on_sample` in arrival order (for a
+    /// recorder or a test that must see each one, not only the newest).
+    pub fn poll_each(
+        &mut self,
+        mut on_sample: impl FnMut(&RobotSample),
+    ) -> Result<bool, LinkError> {
         let mut fresh = false;
         loop {
             match self.framer.fill(&mut self.stream) {
                 Ok(0) => return Err(LinkError::Closed),
-                Ok(_) => fresh |= self.drain()?,
+                Ok(_) => fresh |= self.drain(&mut on_sample)?,
                 Err(e) if e.kind() == ErrorKind::WouldBlock => break,
                 Err(e) if e.kind() == ErrorKind::Interrupted => {}
                 Err(e) => return Err(LinkError::Io(e)),
@@ -326,7 +335,7 @@ impl Client {
         Ok(fresh)
     }
 
-    fn drain(&mut self) -> Result<bool, LinkError> {
+    fn drain(&mut self, on_sample: &mut impl FnMut(&RobotSample)) -> Result<bool, LinkError> {
         let mut fresh = false;
         loop {
             let package = match self.framer.next_package() {
@@ -348,6 +357,7 @@ impl Client {
                     {
                         Ok(()) => {
                             self.sample = next;
+                            on_sample(&self.sample);
                             self.samples += 1;
                             self.counters.data_packages += 1;
                             fresh = true;

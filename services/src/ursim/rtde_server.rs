@@ -104,6 +104,9 @@ pub fn serve(sim: Arc<Sim>, stream: TcpStream) {
         return;
     };
     let _ = stream.set_nodelay(true);
+    // A client that stops reading must not hold its writer (and the session's cleanup) forever.
+    let _ = writer.set_write_timeout(Some(std::time::Duration::from_secs(1)));
+    let closer = stream.try_clone().ok();
     let (tx, rx) = mpsc::channel::<Outgoing>();
     let session = Arc::new(Session {
         id,
@@ -116,9 +119,12 @@ pub fn serve(sim: Arc<Sim>, stream: TcpStream) {
     let writer_thread = std::thread::spawn(move || write_loop(writer, rx));
     read_loop(&sim, &session, reader);
     sim.remove_session(id);
-    session.close();
+    // The writer sends what is queued (a last error message, say) once every sender is gone.
     drop(session);
     let _ = writer_thread.join();
+    if let Some(s) = closer {
+        let _ = s.shutdown(Shutdown::Both);
+    }
     tracing::info!(session = id, ?peer, "RTDE client gone");
 }
 
@@ -154,7 +160,6 @@ fn read_loop(sim: &Sim, session: &Session, mut stream: TcpStream) {
                 Err(e) => {
                     // The stream cannot be split any more: say why, then hang up on this client only.
                     garbage(sim, session, &e);
-                    session.close();
                     return;
                 }
             }
