@@ -233,7 +233,8 @@ impl Physics {
     /// The towel (index) the object at `index` lies on, if it lies on one still on the table.
     fn towel_under(&self, index: usize) -> Option<usize> {
         let xy = self.world.bodies[self.bodies[index]].translation();
-        self.objects.iter().enumerate().position(|(t, towel)| {
+        (0..self.objects.len()).find(|&t| {
+            let towel = &self.objects[t];
             t != index
                 && towel.kind == ObjectKind::Towel
                 && towel.on_table

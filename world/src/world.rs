@@ -62,11 +62,6 @@ impl World {
         self.physics.objects()
     }
 
-    /// The tool as it was last stepped to.
-    pub fn tool(&self) -> &ToolPose {
-        &self.tool
-    }
-
     /// The black box is within [`table::SUCCESS_RADIUS_M`] of its goal (tasks 1-4), or the pea has
     /// left the table (task 5).
     pub fn success(&self) -> bool {
