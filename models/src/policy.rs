@@ -173,16 +173,19 @@ impl FlowPolicy {
                 self.cfg.h_o
             );
         }
-        let cls = |views: &Tensor| -> Result<Tensor> {
-            let feats = self.dinov2.forward(&views.reshape((b * h_o, c, h, w))?)?;
-            Ok(feats.detach().reshape((b, h_o, ()))?)
-        };
+        // Both views through DINOv2 in one batch.
+        let views = Tensor::cat(&[&obs.agent, &obs.hand], 0)?.reshape((2 * b * h_o, c, h, w))?;
+        let cls = self
+            .dinov2
+            .forward(&views)?
+            .detach()
+            .reshape((2, b, h_o, ()))?;
         let proprio = self.proprio_norm.normalize(&obs.proprio)?;
         let proprio = self
             .proprio_fc2
             .forward(&mish(&self.proprio_fc1.forward(&proprio)?)?)?;
-        let steps = Tensor::cat(&[cls(&obs.agent)?, cls(&obs.hand)?, proprio], D::Minus1)?
-            .flatten_from(1)?;
+        let steps =
+            Tensor::cat(&[cls.get(0)?, cls.get(1)?, proprio], D::Minus1)?.flatten_from(1)?;
         Tensor::cat(&[&steps, &self.flow_encoder.forward(&obs.flow)?], D::Minus1)
     }
 

@@ -30,7 +30,6 @@ pub fn load(name: &str) -> HashMap<String, Tensor> {
 }
 
 /// `max |a - b| / max |b|`, in f64.
-#[allow(dead_code)]
 pub fn rel_err(a: &Tensor, b: &Tensor) -> f64 {
     assert_eq!(a.dims(), b.dims(), "shapes differ");
     let a = a.to_dtype(DType::F64).unwrap();
