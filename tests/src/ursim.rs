@@ -42,7 +42,7 @@ impl Ursim {
             // The simulator logs to stderr; quiet unless the test run asks for more.
             .env(
                 "RUST_LOG",
-                std::env::var("RUST_LOG").unwrap_or_else(|_| "warn".into()),
+                std::env::var("RUST_LOG").unwrap_or_else(|_| "error".into()),
             )
             .stderr(Stdio::inherit())
             .spawn()

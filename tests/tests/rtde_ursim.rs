@@ -3,9 +3,9 @@
 use flowrt_runtime::kinematics::Pose;
 use flowrt_runtime::robot_program::{self, ProgramState, ServoCommand, ServoMode};
 use flowrt_runtime::rtde::dashboard::{Dashboard, DashboardError};
-use flowrt_runtime::rtde::modes::SafetyMode;
+use flowrt_runtime::rtde::modes::{RobotMode, SafetyMode};
 use flowrt_runtime::rtde::{
-    Client, ClientConfig, ConnectError, Message, SendError, Sender, SetupError, decode,
+    Client, ClientConfig, ConnectError, Message, SendError, Sender, SetupError, decode, encode,
 };
 use flowrt_tests::ursim::Ursim;
 use std::io::{Read, Write};
@@ -314,4 +314,344 @@ fn garbage_is_answered_and_counted_while_other_clients_are_served() {
         |c| c.samples() > before + 50,
     );
     assert_eq!(good.counters().decode.total(), 0);
+}
+
+#[global_allocator]
+static ALLOC: flowrt_runtime::alloc::CountingAllocator = flowrt_runtime::alloc::CountingAllocator;
+
+#[test]
+fn polling_and_sending_allocate_nothing() {
+    let sim = Ursim::start(&[]);
+    let mut client = connect(&sim);
+    start_program(&sim, &mut client);
+    let mut cmd = ServoCommand {
+        mode: ServoMode::ServoJ,
+        target: client.sample().actual_q_rad,
+        ..ServoCommand::default()
+    };
+    let (allocations, fresh) = flowrt_runtime::alloc::count_allocations(|| {
+        let mut fresh = 0;
+        for _ in 0..500 {
+            fresh += client.poll().expect("the link stays up") as u32;
+            cmd.seq = cmd.seq.wrapping_add(1);
+            client.send(&cmd).expect("the command is sent");
+            std::thread::sleep(Duration::from_millis(2));
+        }
+        fresh
+    });
+    assert_eq!(allocations, 0, "the servo's RTDE path allocated");
+    assert!(fresh > 100, "only {fresh} polls saw a new package");
+    poll_until(
+        &mut client,
+        Duration::from_secs(5),
+        "the program seeing the last command",
+        |c| c.sample().program.last_seq == cmd.seq,
+    );
+}
+
+#[test]
+fn a_silent_link_is_detected_and_the_client_reconnects_with_backoff() {
+    let sim = Ursim::start(&[]);
+    let mut config = ClientConfig::new(sim.rtde);
+    config.backoff_initial = Duration::from_millis(20);
+    config.reconnect_attempts = 3;
+    let mut client = Client::connect(config).expect("the client connects");
+    poll_until(
+        &mut client,
+        Duration::from_secs(5),
+        "the first package",
+        |_| true,
+    );
+    assert!(!client.is_silent(Instant::now()));
+
+    assert_eq!(sim.control("freeze on"), "ok");
+    std::thread::sleep(Duration::from_millis(100));
+    client.poll().expect("a frozen stream is not a closed link");
+    let frozen_at = client.samples();
+    std::thread::sleep(Duration::from_millis(100));
+    client.poll().expect("a frozen stream is not a closed link");
+    assert_eq!(client.samples(), frozen_at, "packages arrived while frozen");
+    assert!(
+        client.is_silent(Instant::now()),
+        "10 periods without a package is a silent link"
+    );
+    assert_eq!(sim.control("freeze off"), "ok");
+
+    assert_eq!(sim.control("refuse on"), "ok");
+    assert_eq!(sim.control("close"), "ok");
+    let end = Instant::now() + Duration::from_secs(5);
+    while client.poll().is_ok() {
+        assert!(
+            Instant::now() < end,
+            "the closed connection was not noticed"
+        );
+        std::thread::sleep(Duration::from_millis(2));
+    }
+    match client.reconnect() {
+        Err(ConnectError::GaveUp { attempts: 3, .. }) => {}
+        other => panic!(
+            "reconnecting to a refusing controller must give up, got {:?}",
+            other.err()
+        ),
+    }
+    assert_eq!(sim.control("refuse off"), "ok");
+    client.reconnect().expect("the controller accepts again");
+    assert_eq!(client.counters().reconnects, 1);
+    let before = client.samples();
+    poll_until(
+        &mut client,
+        Duration::from_secs(5),
+        "packages after reconnecting",
+        |c| c.samples() > before,
+    );
+    assert!(sim.counter("refused") >= 3);
+}
+
+#[test]
+fn dropped_packages_leave_a_gap_of_exactly_that_many_periods() {
+    let sim = Ursim::start(&[]);
+    let mut client = connect(&sim);
+    poll_until(
+        &mut client,
+        Duration::from_secs(5),
+        "the first package",
+        |_| true,
+    );
+    // Every package from the newest one seen before the drop on.
+    let mut stamps = vec![client.sample().timestamp_s];
+    assert_eq!(sim.control("drop 25"), "ok");
+    let end = Instant::now() + Duration::from_secs(10);
+    while stamps.len() < 200 && Instant::now() < end {
+        client
+            .poll_each(|s| stamps.push(s.timestamp_s))
+            .expect("the link stays up");
+        std::thread::sleep(Duration::from_millis(2));
+    }
+    let gaps: Vec<_> = stamps
+        .windows(2)
+        .map(|w| ((w[1] - w[0]) / 0.002).round() as u64)
+        .filter(|&periods| periods != 1)
+        .collect();
+    assert_eq!(gaps, [26], "25 dropped packages: one gap of 26 periods");
+}
+
+#[test]
+fn a_powered_off_controller_refuses_programs_until_powered_on_through_the_dashboard() {
+    let sim = Ursim::start(&["--power-off"]);
+    let mut client = connect(&sim);
+    let mut dash = Dashboard::connect(sim.dashboard, TIMEOUT).expect("the dashboard accepts");
+    assert_eq!(
+        dash.robot_mode().expect("robotmode answers"),
+        RobotMode::PowerOff
+    );
+    assert!(
+        matches!(dash.play(), Err(DashboardError::Refused { .. })),
+        "nothing to play yet"
+    );
+
+    robot_program::upload(sim.script, TIMEOUT).expect("the upload itself succeeds");
+    poll_until(
+        &mut client,
+        Duration::from_secs(5),
+        "the refusal's text message",
+        |c| c.counters().text_messages > 0,
+    );
+    assert_eq!(
+        client.sample().runtime_state,
+        1,
+        "the program must not run while powered off"
+    );
+
+    dash.power_on().expect("power on");
+    assert_eq!(
+        dash.robot_mode().expect("robotmode answers"),
+        RobotMode::Idle
+    );
+    dash.brake_release().expect("brake release");
+    assert_eq!(
+        dash.robot_mode().expect("robotmode answers"),
+        RobotMode::Running
+    );
+    dash.play()
+        .expect("the uploaded program plays once the arm runs");
+    poll_until(
+        &mut client,
+        Duration::from_secs(5),
+        "the program running",
+        |c| c.sample().runtime_state == 2,
+    );
+    dash.stop().expect("stop");
+    poll_until(
+        &mut client,
+        Duration::from_secs(5),
+        "the program stopping",
+        |c| c.sample().runtime_state == 1,
+    );
+}
+
+#[test]
+fn other_programs_are_rejected_with_a_text_message() {
+    let sim = Ursim::start(&[]);
+    let mut client = connect(&sim);
+    let mut s = TcpStream::connect(sim.script).expect("the script port accepts");
+    s.write_all(b"def other():\n  movej([0, 0, 0, 0, 0, 0])\nend\n")
+        .expect("sending");
+    s.shutdown(std::net::Shutdown::Write).expect("half-close");
+    let mut answer = String::new();
+    s.set_read_timeout(Some(TIMEOUT))
+        .expect("setting a timeout");
+    s.read_to_string(&mut answer)
+        .expect("the script port answers");
+    assert!(answer.starts_with("program rejected"), "{answer}");
+    poll_until(
+        &mut client,
+        Duration::from_secs(5),
+        "the rejection reaching RTDE clients",
+        |c| c.counters().text_messages > 0,
+    );
+    assert_eq!(client.sample().runtime_state, 1);
+}
+
+/// Sends one package and reads the one reply.
+fn request(stream: &mut TcpStream, msg: &Message<'_>, reply: &mut [u8]) -> usize {
+    let mut buf = [0u8; 4096];
+    let n = encode(msg, &mut buf).expect("encoding a request");
+    stream.write_all(&buf[..n]).expect("sending a request");
+    stream
+        .read_exact(&mut reply[..3])
+        .expect("reading a reply header");
+    let size = u16::from_be_bytes([reply[0], reply[1]]) as usize;
+    stream
+        .read_exact(&mut reply[3..size])
+        .expect("reading a reply body");
+    size
+}
+
+#[test]
+fn the_server_tolerates_what_real_clients_do() {
+    let sim = Ursim::start(&[]);
+    let mut s = TcpStream::connect(sim.rtde).expect("the RTDE port accepts");
+    s.set_read_timeout(Some(TIMEOUT))
+        .expect("setting a timeout");
+    let mut reply = [0u8; 4096];
+    let n = request(
+        &mut s,
+        &Message::RequestProtocolVersion { version: 2 },
+        &mut reply,
+    );
+    assert_eq!(
+        decode(&reply[..n], Sender::Controller),
+        Ok(Message::ProtocolVersionReply { accepted: true })
+    );
+    // A trailing comma; a register in two recipes of one client; ids 1, 2 in setup order.
+    let setup = Message::SetupInputs {
+        names: "input_int_register_30,input_double_register_40,",
+    };
+    let n = request(&mut s, &setup, &mut reply);
+    assert_eq!(
+        decode(&reply[..n], Sender::Controller),
+        Ok(Message::SetupInputsReply {
+            recipe_id: 1,
+            types: "INT32,DOUBLE"
+        })
+    );
+    let n = request(
+        &mut s,
+        &Message::SetupInputs {
+            names: "input_int_register_30",
+        },
+        &mut reply,
+    );
+    assert_eq!(
+        decode(&reply[..n], Sender::Controller),
+        Ok(Message::SetupInputsReply {
+            recipe_id: 2,
+            types: "INT32"
+        })
+    );
+    let outputs = Message::SetupOutputs {
+        frequency_hz: 125.0,
+        names: "timestamp,actual_qq,input_int_register_30",
+    };
+    let n = request(&mut s, &outputs, &mut reply);
+    assert_eq!(
+        decode(&reply[..n], Sender::Controller),
+        Ok(Message::SetupOutputsReply {
+            recipe_id: 0,
+            types: "DOUBLE,NOT_FOUND,INT32"
+        })
+    );
+    let outputs = Message::SetupOutputs {
+        frequency_hz: 125.0,
+        names: "timestamp,input_int_register_30",
+    };
+    let n = request(&mut s, &outputs, &mut reply);
+    assert_eq!(
+        decode(&reply[..n], Sender::Controller),
+        Ok(Message::SetupOutputsReply {
+            recipe_id: 1,
+            types: "DOUBLE,INT32"
+        })
+    );
+
+    // Another client cannot take the register; it can read it.
+    let mut other = TcpStream::connect(sim.rtde).expect("the RTDE port accepts");
+    other
+        .set_read_timeout(Some(TIMEOUT))
+        .expect("setting a timeout");
+    let n = request(
+        &mut other,
+        &Message::SetupInputs {
+            names: "input_int_register_30",
+        },
+        &mut reply,
+    );
+    assert_eq!(
+        decode(&reply[..n], Sender::Controller),
+        Ok(Message::SetupInputsReply {
+            recipe_id: 0,
+            types: "IN_USE"
+        })
+    );
+
+    // Write the register through recipe 2 and read it back in the 125 Hz stream.
+    let mut data = [0u8; 8];
+    data[4..].copy_from_slice(&(-7i32).to_be_bytes());
+    let mut buf = [0u8; 64];
+    let n = encode(
+        &Message::Data {
+            recipe_id: 2,
+            payload: &data[4..],
+        },
+        &mut buf,
+    )
+    .expect("encoding data");
+    s.write_all(&buf[..n]).expect("sending data");
+    let n = request(&mut s, &Message::Start, &mut reply);
+    assert_eq!(
+        decode(&reply[..n], Sender::Controller),
+        Ok(Message::StartReply { accepted: true })
+    );
+    let mut stamps = Vec::new();
+    while stamps.len() < 3 {
+        s.read_exact(&mut reply[..3])
+            .expect("reading a data header");
+        let size = u16::from_be_bytes([reply[0], reply[1]]) as usize;
+        s.read_exact(&mut reply[3..size])
+            .expect("reading a data body");
+        let Ok(Message::Data {
+            recipe_id: 1,
+            payload,
+        }) = decode(&reply[..size], Sender::Controller)
+        else {
+            continue;
+        };
+        assert_eq!(payload.len(), 12);
+        assert_eq!(i32::from_be_bytes(payload[8..12].try_into().unwrap()), -7);
+        stamps.push(f64::from_be_bytes(payload[..8].try_into().unwrap()));
+    }
+    assert!(
+        (stamps[1] - stamps[0] - 0.008).abs() < 1e-9,
+        "125 Hz on a 500 Hz controller: {stamps:?}"
+    );
 }
