@@ -11,3 +11,4 @@ pub mod kinematics;
 pub mod rtde;
 pub mod robot_program;
 pub mod motion;
+pub mod schedule;

@@ -1,4 +1,5 @@
-//! Proves that a motion update allocates nothing, on the Rust side and inside Ruckig's C++.
+//! Proves that the scheduler tick and the motion update allocate nothing, on the Rust side and
+//! inside Ruckig's C++.
 //!
 //! Rust allocations are counted by the shared [`CountingAllocator`]; C++ `operator new` does not go
 //! through it, so this binary also interposes glibc's `malloc`/`calloc`/`realloc` (an executable's
@@ -12,6 +13,8 @@ use flowrt_runtime::motion::{
     CartesianInterpolator, CartesianTarget, InputParameter, MotionLimits, OutputParameter, Ruckig,
     TcpPose, TcpTwist, rotation,
 };
+use flowrt_runtime::msg::{ActionChunk, EventKind, RobotState};
+use flowrt_runtime::schedule::{Command, ScheduleConfig, Scheduler};
 use glam::DVec3;
 
 #[global_allocator]
@@ -128,4 +131,79 @@ fn motion_updates_allocate_nothing() {
         (0, 0),
         "CartesianInterpolator allocated (rust, malloc)"
     );
+}
+
+/// The pure part of a servo tick: scheduler, then the interpolator, the arm following exactly;
+/// chunks answer each request 150 ms later, one in five is rejected (NaN).
+#[test]
+fn scheduler_and_interpolator_ticks_allocate_nothing() {
+    let config = rt_config::Config::embedded();
+    let cfg = ScheduleConfig::from_config(&config);
+    let period_ns = config.servo.period_ns();
+    let limits = MotionLimits::from_config(&config.servo);
+    let home = [0.1, -0.5, 0.3, 0.0, 3.1, 0.0];
+    let mut sched = Scheduler::new(cfg);
+    let mut interp =
+        CartesianInterpolator::new(&limits, period_ns, TcpPose::from_ur(home)).unwrap();
+    let mut state = RobotState {
+        tcp_pose: home,
+        ..Default::default()
+    };
+    let mut in_flight: Option<(u64, ActionChunk)> = None;
+    let mut next_id = 1u64;
+    let (mut accepted, mut rejected, mut tracked) = (0, 0, 0);
+    // Built before counting: a chunk is a plain value the bus hands over.
+    let mut chunk = ActionChunk {
+        dt_ns: cfg.action_dt_ns,
+        ..Default::default()
+    };
+    for _ in 0..16 {
+        chunk
+            .push([0.001, 0.0005, 0.0, 0.0, 0.0, 0.02, 0.04])
+            .unwrap();
+    }
+    let (rust, c, ()) = count_all(|| {
+        for tick in 0..10_000u64 {
+            let now_ns = 1_000_000_000 + tick * period_ns;
+            state.host_ns = now_ns;
+            let delivery = match in_flight {
+                Some((at, c)) if at <= now_ns => {
+                    in_flight = None;
+                    Some(c)
+                }
+                _ => None,
+            };
+            let out = sched.tick(now_ns, &state, delivery.as_ref());
+            for e in out.events() {
+                accepted += usize::from(e.kind == EventKind::Accepted.code());
+                rejected += usize::from(e.kind == EventKind::Rejected.code());
+            }
+            if let Some(req) = out.infer_request {
+                chunk.chunk_id = next_id;
+                chunk.t_obs_ns = req.request_ns;
+                chunk.timing.request_seq = req.seq;
+                chunk.actions[2][0] = if next_id % 5 == 0 { f64::NAN } else { 0.001 };
+                in_flight = Some((now_ns + 150_000_000, chunk));
+                next_id += 1;
+            }
+            match out.command {
+                Command::Track(w) => {
+                    tracked += 1;
+                    let target = CartesianTarget {
+                        pose: w.pose,
+                        twist: w.twist,
+                        due_ns: w.due_ns,
+                    };
+                    interp.track(&target, now_ns);
+                }
+                Command::Hold | Command::Stop => interp.stop(),
+            }
+            state.tcp_pose = interp.update().pose.to_ur();
+        }
+    });
+    assert!(
+        accepted >= 30 && rejected >= 5 && tracked > 5_000,
+        "{accepted} {rejected} {tracked}"
+    );
+    assert_eq!((rust, c), (0, 0), "a tick allocated (rust, malloc)");
 }

@@ -1,0 +1,69 @@
+//! The settings the scheduler runs on, taken from `[cadence]`, `[servo]` and `[robot]`.
+
+use glam::DVec3;
+use rt_config::{ActionFrame, Config, Mode, Rotation};
+
+/// Cadence, validation limits and action conventions, in the units the scheduler computes with.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct ScheduleConfig {
+    /// Pipelined or sync.
+    pub mode: Mode,
+    /// Actions executed per chunk.
+    pub h_e: usize,
+    /// Period between actions `[ns]`.
+    pub action_dt_ns: u64,
+    /// Pipelined: actions due sooner than this are skipped `[ns]`.
+    pub exec_latency_ns: u64,
+    /// A chunk whose observation is older than this is rejected `[ns]`.
+    pub max_obs_age_ns: u64,
+    /// Lead on top of the inference latency estimate when requesting a successor `[ns]`.
+    pub request_margin_ns: u64,
+    /// Frame the translation deltas are expressed in.
+    pub action_frame: ActionFrame,
+    /// How the three rotation values of an action are read.
+    pub rotation: Rotation,
+    /// Largest translation of one action `[m]`.
+    pub max_step_m: f64,
+    /// Largest rotation of one action `[rad]`.
+    pub max_step_rad: f64,
+    /// Lower corner of the workspace box, base frame `[m]`.
+    pub workspace_min_m: DVec3,
+    /// Upper corner of the workspace box, base frame `[m]`.
+    pub workspace_max_m: DVec3,
+    /// Smallest gripper target `[m]`.
+    pub gripper_min_m: f64,
+    /// Largest gripper target `[m]`.
+    pub gripper_max_m: f64,
+    /// Servo period, the spacing of the state history `[ns]`.
+    pub period_ns: u64,
+}
+
+impl ScheduleConfig {
+    /// From a loaded deployment.
+    pub fn from_config(cfg: &Config) -> Self {
+        let ms = |v: f64| (v * 1e6).round() as u64;
+        let (c, s) = (&cfg.cadence, &cfg.servo);
+        Self {
+            mode: c.mode,
+            h_e: c.h_e as usize,
+            action_dt_ns: c.action_dt_ns(),
+            exec_latency_ns: ms(c.exec_latency_ms),
+            max_obs_age_ns: ms(c.max_obs_age_ms),
+            request_margin_ns: ms(c.request_margin_ms),
+            action_frame: cfg.robot.action_frame,
+            rotation: cfg.robot.rotation,
+            max_step_m: s.max_step_m,
+            max_step_rad: s.max_step_rad,
+            workspace_min_m: DVec3::from_array(s.workspace_min_m),
+            workspace_max_m: DVec3::from_array(s.workspace_max_m),
+            gripper_min_m: s.gripper_min_m,
+            gripper_max_m: s.gripper_max_m,
+            period_ns: s.period_ns(),
+        }
+    }
+
+    /// States the history must hold to anchor a chunk of the largest allowed age, plus slack.
+    pub fn history_len(&self) -> usize {
+        (self.max_obs_age_ns / self.period_ns.max(1)) as usize + 64
+    }
+}
