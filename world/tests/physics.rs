@@ -257,3 +257,21 @@ fn nothing_moves_while_the_tool_waits_above_the_table() {
     }
     let _ = DT_S;
 }
+
+#[test]
+fn a_tool_jump_across_the_box_pushes_it_instead_of_passing_through() {
+    for seed in 0..4 {
+        let mut w = world(1, seed);
+        let start = w.objects()[0];
+        let (x, y) = (start.x_m as f64, start.y_m as f64);
+        hold_tool(&mut w, [x + 0.2, y, 0.01], PUSH_WIDTH_M, DT_S);
+        // 40 cm in one camera period: 12 m/s, a jump of the commanded pose.
+        let end_x = x - 0.2;
+        hold_tool(&mut w, [end_x, y, 0.01], PUSH_WIDTH_M, DT_S);
+        let b = w.objects()[0];
+        assert!(
+            !b.on_table || (b.x_m as f64) < end_x - 0.04,
+            "seed {seed}: the tool passed through the box: {b:?}"
+        );
+    }
+}
