@@ -186,8 +186,12 @@ fn iceoryx2_sender(size: usize, samples: u64) -> Result<Percentiles> {
         seq += 1;
         let mut loan = ping.loan(size)?;
         fill(loan.payload_mut(), seq);
-        loan.header_mut().capture_ns = now_ns(); // t0: the payload is complete in shared memory
-        loan.header_mut().width = seq as u32;
+        // The header is part of the payload: write it, then take t0 (as the camera does).
+        *loan.header_mut() = FrameHeader {
+            width: seq as u32,
+            ..Default::default()
+        };
+        loan.header_mut().capture_ns = now_ns(); // t0: payload and header complete in memory
         loan.send()?;
         // Wait for this ping's pong; before the receiver is connected pings are lost, so resend.
         let deadline = Instant::now() + Duration::from_millis(200);
