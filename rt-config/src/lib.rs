@@ -22,6 +22,7 @@ mod reader;
 mod robot;
 mod rt;
 mod servo;
+mod ursim;
 mod validate;
 
 use std::path::Path;
@@ -36,6 +37,7 @@ pub use reader::{Choice, Reader, Section};
 pub use robot::{ActionFrame, Gripper, Model, Robot, RobotKind, Rotation};
 pub use rt::{Bus, Recorder, Rt, RtService};
 pub use servo::{Clock, Limits, Servo};
+pub use ursim::Ursim;
 pub use validate::MAX_ACTIONS;
 
 /// The embedded default deployment: a simulated UR5e, synthetic cameras, tiny models.
@@ -64,6 +66,8 @@ pub struct Config {
     pub recorder: Recorder,
     /// The shared-memory bus.
     pub bus: Bus,
+    /// The controller simulator (flowrt-ursim) only.
+    pub ursim: Ursim,
 }
 
 impl Section for Config {
@@ -79,6 +83,7 @@ impl Section for Config {
             rt: r.section("rt"),
             recorder: r.section("recorder"),
             bus: r.section("bus"),
+            ursim: r.section("ursim"),
         }
     }
 }

@@ -223,3 +223,50 @@ mod prop {
         }
     }
 }
+
+#[test]
+fn ursim_defaults_follow_the_model() {
+    let cfg = load("").unwrap();
+    assert_eq!(
+        cfg.ursim.controller_version_for(cfg.robot.model),
+        [5, 11, 0, 0]
+    );
+    let cfg = load("[robot]\nmodel = \"ur5\"\n").unwrap();
+    assert_eq!(
+        cfg.ursim.controller_version_for(cfg.robot.model),
+        [3, 15, 0, 0]
+    );
+    let cfg = load("[ursim]\ncontroller_version = [5, 15, 1, 7]\n").unwrap();
+    assert_eq!(cfg.ursim.controller_version, Some([5, 15, 1, 7]));
+    assert_eq!(load(&cfg.to_toml()).unwrap(), cfg);
+}
+
+#[test]
+fn ursim_controller_version_needs_four_numbers() {
+    let e = errors("[ursim]\ncontroller_version = [5, 11]\n");
+    assert_eq!(e.problems[0].key, "ursim.controller_version");
+    assert!(e.to_string().contains("four numbers"), "{e}");
+}
+
+#[test]
+fn ursim_controller_version_must_match_the_model() {
+    let e = errors("[robot]\nmodel = \"ur5\"\n[ursim]\ncontroller_version = [5, 11, 0, 0]\n");
+    assert_eq!(e.problems[0].key, "ursim.controller_version");
+    assert!(e.to_string().contains("robot.model"), "{e}");
+    let e = errors("[ursim]\ncontroller_version = [3, 15, 0, 0]\n");
+    assert_eq!(e.problems[0].key, "ursim.controller_version");
+}
+
+#[test]
+fn ursim_inverted_workspace_box_is_rejected() {
+    let e =
+        errors("[ursim]\nworkspace_min_m = [0.0, 0.0, 0.0]\nworkspace_max_m = [1.0, -1.0, 1.0]\n");
+    assert_eq!(e.problems[0].key, "ursim.workspace_min_m");
+    assert!(e.to_string().contains("ursim.workspace_max_m"), "{e}");
+}
+
+#[test]
+fn ursim_start_joints_must_be_within_a_turn() {
+    let e = errors("[ursim]\nstart_q_rad = [0, 0, 0, 0, 0, 7]\n");
+    assert_eq!(e.problems[0].key, "ursim.start_q_rad");
+}

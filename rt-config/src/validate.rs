@@ -68,6 +68,42 @@ pub fn check(cfg: &Config, problems: &mut Vec<Problem>) {
             );
         }
     }
+    let u = &cfg.ursim;
+    for (axis, name) in ["x", "y", "z"].iter().enumerate() {
+        let (lo, hi) = (u.workspace_min_m[axis], u.workspace_max_m[axis]);
+        if lo >= hi {
+            let msg = format!(
+                "the simulator's workspace box is inverted or empty along {name}: ursim.workspace_min_m[{axis}] = {lo} must be below ursim.workspace_max_m[{axis}] = {hi}"
+            );
+            push(
+                problems,
+                "ursim.workspace_min_m",
+                format!("{:?}", u.workspace_min_m),
+                msg,
+            );
+        }
+    }
+    if let Some(v) = u.controller_version {
+        let e_series = v[0] >= 5;
+        if e_series != (cfg.robot.model == Model::Ur5e) {
+            let msg = format!(
+                "a {:?} runs {} controller software (robot.model = \"{}\"): use a major version {}",
+                cfg.robot.model,
+                if cfg.robot.model == Model::Ur5e {
+                    "e-Series 5.x"
+                } else {
+                    "CB3 3.x"
+                },
+                crate::Choice::name(cfg.robot.model),
+                if cfg.robot.model == Model::Ur5e {
+                    ">= 5"
+                } else {
+                    "below 5"
+                },
+            );
+            push(problems, "ursim.controller_version", format!("{v:?}"), msg);
+        }
+    }
     if s.gripper_min_m > s.gripper_max_m {
         let msg = format!("must be <= servo.gripper_max_m ({})", s.gripper_max_m);
         push(problems, "servo.gripper_min_m", s.gripper_min_m, msg);

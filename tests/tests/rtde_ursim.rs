@@ -655,3 +655,30 @@ fn the_server_tolerates_what_real_clients_do() {
         "125 Hz on a 500 Hz controller: {stamps:?}"
     );
 }
+
+#[test]
+fn the_config_file_sets_the_model_the_controller_version_and_the_start_state() {
+    let dir = tempfile::tempdir().expect("a temporary directory");
+    let path = dir.path().join("flowrt.toml");
+    let q = [1.0, -1.5, 1.4, -1.2, -1.57, 0.3];
+    std::fs::write(
+        &path,
+        format!(
+            "[robot]\nmodel = \"ur5\"\n[ursim]\ncontroller_version = [3, 14, 2, 9]\nstart_q_rad = {q:?}\npowered_off = true\n"
+        ),
+    )
+    .expect("writing the config");
+    let sim = Ursim::start(&["--config", path.to_str().expect("a UTF-8 temp path")]);
+    let mut client = connect(&sim);
+    let v = client.controller_version();
+    assert_eq!((v.major, v.minor, v.bugfix, v.build), (3, 14, 2, 9));
+    assert_eq!(client.frequency_hz(), 125.0);
+    poll_until(
+        &mut client,
+        Duration::from_secs(5),
+        "the first package",
+        |_| true,
+    );
+    assert_eq!(client.sample().robot_mode, RobotMode::PowerOff.code());
+    assert_eq!(client.sample().actual_q_rad, q);
+}

@@ -102,7 +102,7 @@ mod tests {
         assert_eq!(f.next_package(), Ok(Some(&[0u8, 4, b'S', 1][..])));
         assert_eq!(f.next_package(), Ok(None));
         assert_eq!(f.pending_len(), 2);
-        f.push(&[b'P']);
+        f.push(b"P");
         assert_eq!(f.next_package(), Ok(Some(&[0u8, 3, b'P'][..])));
     }
 

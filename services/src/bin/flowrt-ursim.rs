@@ -14,7 +14,6 @@ use flowrt_services::ursim::arm::{JointLimits, Workspace};
 use flowrt_services::ursim::controller::ControllerConfig;
 use flowrt_services::ursim::faults::Faults;
 use flowrt_services::ursim::sim::{self, Ports};
-use std::f64::consts::FRAC_PI_2;
 use std::io::Write;
 use std::net::IpAddr;
 use std::path::PathBuf;
@@ -23,7 +22,8 @@ use std::time::Duration;
 #[derive(Parser, Debug)]
 #[command(version, about = "UR5/UR5e controller simulator for flowrt")]
 struct Cli {
-    /// flowrt.toml: `[robot]` gives model, host, ports and TCP offset (flags override it).
+    /// flowrt.toml: `[robot]` gives model, host, ports and TCP offset, `[ursim]` the start state
+    /// (flags override both; without a file every key takes its rt-config default).
     #[arg(long)]
     config: Option<PathBuf>,
     #[arg(long)]
@@ -45,21 +45,26 @@ struct Cli {
     /// Fault-injection control channel (off unless given).
     #[arg(long)]
     control_port: Option<u16>,
-    /// major.minor.bugfix.build; default 5.11.0.0 for ur5e, 3.15.0.0 for ur5.
+    /// major.minor.bugfix.build (default: ursim.controller_version, else 5.11.0.0 for ur5e,
+    /// 3.15.0.0 for ur5).
     #[arg(long)]
     controller_version: Option<String>,
-    /// Joint angles at start, rad (six, comma-separated).
-    #[arg(long, value_delimiter = ',', num_args = 6)]
+    /// Joint angles at start, rad, comma-separated (default: ursim.start_q_rad).
+    #[arg(long, value_delimiter = ',')]
     start_q: Option<Vec<f64>>,
-    /// TCP workspace box, m: min x,y,z. Motion that leaves it raises a protective stop.
-    #[arg(long, value_delimiter = ',', num_args = 3, default_values_t = [-1.0, -1.0, -0.05])]
-    workspace_min: Vec<f64>,
-    #[arg(long, value_delimiter = ',', num_args = 3, default_values_t = [1.0, 1.0, 1.2])]
-    workspace_max: Vec<f64>,
-    /// Seconds after a protective stop before it may be unlocked (5 on the real arm).
-    #[arg(long, default_value_t = 5.0)]
-    unlock_delay_s: f64,
-    /// Start powered off, as a real controller boots (default: powered, brakes released).
+    /// TCP workspace box, m: min x,y,z; motion that leaves it raises a protective stop
+    /// (default: ursim.workspace_min_m).
+    #[arg(long, value_delimiter = ',')]
+    workspace_min: Option<Vec<f64>>,
+    /// Upper corner x,y,z, m (default: ursim.workspace_max_m).
+    #[arg(long, value_delimiter = ',')]
+    workspace_max: Option<Vec<f64>>,
+    /// Seconds after a protective stop before it may be unlocked (default: ursim.unlock_delay_s,
+    /// 5 as on the real arm).
+    #[arg(long)]
+    unlock_delay_s: Option<f64>,
+    /// Start powered off, as a real controller boots (default: ursim.powered_off, else powered
+    /// with the brakes released).
     #[arg(long)]
     power_off: bool,
     /// Start in a protective stop.
@@ -117,50 +122,34 @@ fn main() -> Result<()> {
         )
         .init();
     let cli = Cli::parse();
-    let robot = match &cli.config {
-        Some(path) => Some(
-            rt_config::Config::from_file(path)
-                .map_err(|e| anyhow::anyhow!("{e}"))?
-                .robot,
-        ),
-        None => None,
+    let config = match &cli.config {
+        Some(path) => rt_config::Config::from_file(path).map_err(|e| anyhow::anyhow!("{e}"))?,
+        None => rt_config::Config::default(),
     };
-    let model_name = match (&cli.model, &robot) {
-        (Some(m), _) => m.clone(),
-        (None, Some(r)) => match r.model {
-            rt_config::Model::Ur5e => "ur5e".into(),
-            rt_config::Model::Ur5 => "ur5".into(),
+    let (robot, ursim) = (&config.robot, &config.ursim);
+    let model = match &cli.model {
+        Some(m) => {
+            UrModel::parse(m).with_context(|| format!("--model '{m}': expected ur5e or ur5"))?
+        }
+        None => match robot.model {
+            rt_config::Model::Ur5e => UrModel::Ur5e,
+            rt_config::Model::Ur5 => UrModel::Ur5,
         },
-        (None, None) => "ur5e".into(),
     };
-    let model = UrModel::parse(&model_name)
-        .with_context(|| format!("--model '{model_name}': expected ur5e or ur5"))?;
-    let host: IpAddr = match (cli.host, &robot) {
-        (Some(h), _) => h,
-        (None, Some(r)) => r.host.parse().with_context(|| {
+    let host: IpAddr = match cli.host {
+        Some(h) => h,
+        None => robot.host.parse().with_context(|| {
             format!(
                 "robot.host '{}' is not an IP address flowrt-ursim can listen on",
-                r.host
+                robot.host
             )
         })?,
-        (None, None) => IpAddr::from([127, 0, 0, 1]),
-    };
-    let pick = |flag: Option<u16>, from_config: Option<u16>, standard: u16| {
-        flag.or(from_config).unwrap_or(standard)
     };
     let ports = Ports {
-        rtde: pick(cli.rtde_port, robot.as_ref().map(|r| r.rtde_port), 30004),
-        dashboard: pick(
-            cli.dashboard_port,
-            robot.as_ref().map(|r| r.dashboard_port),
-            29999,
-        ),
+        rtde: cli.rtde_port.unwrap_or(robot.rtde_port),
+        dashboard: cli.dashboard_port.unwrap_or(robot.dashboard_port),
         script: vec![
-            pick(
-                cli.script_port,
-                robot.as_ref().map(|r| r.script_port),
-                30002,
-            ),
+            cli.script_port.unwrap_or(robot.script_port),
             cli.primary_port,
             cli.realtime_port,
         ],
@@ -168,36 +157,37 @@ fn main() -> Result<()> {
     };
     let version = match &cli.controller_version {
         Some(v) => parse_version(v)?,
-        None if model == UrModel::Ur5e => ControllerVersion {
-            major: 5,
-            minor: 11,
-            bugfix: 0,
-            build: 0,
-        },
-        None => ControllerVersion {
-            major: 3,
-            minor: 15,
-            bugfix: 0,
-            build: 0,
-        },
+        None => {
+            let config_model = match model {
+                UrModel::Ur5e => rt_config::Model::Ur5e,
+                UrModel::Ur5 => rt_config::Model::Ur5,
+            };
+            let [major, minor, bugfix, build] = ursim.controller_version_for(config_model);
+            ControllerVersion {
+                major,
+                minor,
+                bugfix,
+                build,
+            }
+        }
     };
-    let tcp_offset = robot
-        .as_ref()
-        .map(|r| Pose::from_ur(&r.tcp_offset))
-        .unwrap_or(Pose::from_ur(&[0.0, 0.0, 0.1, 0.0, 0.0, 0.0]));
     let start_q_rad = match &cli.start_q {
         Some(q) => {
             <[f64; 6]>::try_from(q.as_slice()).context("--start-q needs six joint angles")?
         }
-        None => [
-            FRAC_PI_2, -FRAC_PI_2, FRAC_PI_2, -FRAC_PI_2, -FRAC_PI_2, 0.0,
-        ],
+        None => ursim.start_q_rad,
+    };
+    let corner = |flag: &Option<Vec<f64>>, from_config: [f64; 3], name: &str| -> Result<[f64; 3]> {
+        match flag {
+            Some(v) => {
+                <[f64; 3]>::try_from(v.as_slice()).with_context(|| format!("{name} needs x,y,z"))
+            }
+            None => Ok(from_config),
+        }
     };
     let workspace = Workspace {
-        min_m: <[f64; 3]>::try_from(cli.workspace_min.as_slice())
-            .context("--workspace-min needs x,y,z")?,
-        max_m: <[f64; 3]>::try_from(cli.workspace_max.as_slice())
-            .context("--workspace-max needs x,y,z")?,
+        min_m: corner(&cli.workspace_min, ursim.workspace_min_m, "--workspace-min")?,
+        max_m: corner(&cli.workspace_max, ursim.workspace_max_m, "--workspace-max")?,
     };
     let start_safety = if cli.estop {
         SafetyMode::RobotEmergencyStop
@@ -206,22 +196,23 @@ fn main() -> Result<()> {
     } else {
         SafetyMode::Normal
     };
+    let powered_off = cli.power_off || ursim.powered_off || cli.estop;
     let cfg = ControllerConfig {
         model,
         version,
-        tcp_offset,
+        tcp_offset: Pose::from_ur(&robot.tcp_offset),
         start_q_rad,
         limits: JointLimits::default(),
         workspace,
-        start_mode: if cli.power_off || cli.estop {
+        start_mode: if powered_off {
             RobotMode::PowerOff
         } else {
             RobotMode::Running
         },
         start_safety,
-        unlock_delay_s: cli.unlock_delay_s,
-        gripper_speed_m_s: 0.1,
-        gripper_max_m: 0.085,
+        unlock_delay_s: cli.unlock_delay_s.unwrap_or(ursim.unlock_delay_s),
+        gripper_speed_m_s: ursim.gripper_speed_m_s,
+        gripper_max_m: config.servo.gripper_max_m,
     };
     let faults = Faults {
         delay: millis(cli.delay_ms, "--delay-ms")?,

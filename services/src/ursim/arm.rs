@@ -189,8 +189,8 @@ impl Arm {
     }
 
     fn integrate(&mut self, qd: [f64; 6], dt_s: f64) {
-        for j in 0..6 {
-            self.q_rad[j] += qd[j] * dt_s;
+        for (q, v) in self.q_rad.iter_mut().zip(qd) {
+            *q += v * dt_s;
         }
         self.qd_rad_s = qd;
         let tcp = self.kin.forward(&self.q_rad).to_ur();

@@ -146,7 +146,11 @@ impl Sim {
             if !state.started {
                 continue;
             }
-            for out in state.outputs.iter().filter(|o| tick % o.every_ticks == 0) {
+            for out in state
+                .outputs
+                .iter()
+                .filter(|o| tick.is_multiple_of(o.every_ticks))
+            {
                 if self.faults().take_drop() {
                     self.counters.data_dropped.fetch_add(1, Ordering::Relaxed);
                     continue;
