@@ -6,7 +6,7 @@ use std::fs::File;
 use std::io::BufWriter;
 use std::path::Path;
 
-use flowrt_world::{TcpPose, World, WorldConfig};
+use flowrt_world::{TcpPose, ViewSize, World, WorldConfig};
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {
     let args: Vec<String> = std::env::args().skip(1).collect();
@@ -24,21 +24,21 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     // Hover beside the object, on the side the hand camera sees from.
     let tcp = TcpPose::pointing_down([start.x_m as f64 - 0.07, start.y_m as f64, 0.05]);
     world.step(&tcp, 0.02, 1.0 / 30.0)?;
-    let (w, h) = world.size_px();
-    let mut rgb = vec![0u8; world.rgb_len()];
+    let out = Path::new(out_dir);
+    let (agent, hand) = (world.agent_size(), world.hand_size());
+    let mut rgb = vec![0u8; world.agent_rgb_len()];
     world.render_agent_view(&mut rgb)?;
     save(
-        &Path::new(out_dir).join(format!("world_task{task}_agent.png")),
-        w,
-        h,
+        &out.join(format!("world_task{task}_agent.png")),
+        agent,
         png::ColorType::Rgb,
         &rgb,
     )?;
+    let mut rgb = vec![0u8; world.hand_rgb_len()];
     world.render_hand_view(&mut rgb)?;
     save(
-        &Path::new(out_dir).join(format!("world_task{task}_hand.png")),
-        w,
-        h,
+        &out.join(format!("world_task{task}_hand.png")),
+        hand,
         png::ColorType::Rgb,
         &rgb,
     )?;
@@ -46,24 +46,19 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     world.render_agent_labels(&mut labels)?;
     // Spread the few label values over the grey range so they are visible.
     let visible: Vec<u8> = labels.iter().map(|&l| l.saturating_mul(60)).collect();
-    save(
-        &Path::new(out_dir).join(format!("world_task{task}_labels.png")),
-        w,
-        h,
-        png::ColorType::Grayscale,
-        &visible,
-    )?;
+    let labels_path = out.join(format!("world_task{task}_labels.png"));
+    save(&labels_path, agent, png::ColorType::Grayscale, &visible)?;
     Ok(())
 }
 
 fn save(
     path: &Path,
-    w: u32,
-    h: u32,
+    size: ViewSize,
     colour: png::ColorType,
     data: &[u8],
 ) -> Result<(), Box<dyn std::error::Error>> {
-    let mut encoder = png::Encoder::new(BufWriter::new(File::create(path)?), w, h);
+    let file = BufWriter::new(File::create(path)?);
+    let mut encoder = png::Encoder::new(file, size.width_px, size.height_px);
     encoder.set_color(colour);
     encoder.set_depth(png::BitDepth::Eight);
     encoder.write_header()?.write_image_data(data)?;

@@ -49,10 +49,10 @@ impl Task {
     }
 }
 
-impl TryFrom<u8> for Task {
+impl TryFrom<u32> for Task {
     type Error = WorldError;
 
-    fn try_from(task: u8) -> Result<Self, WorldError> {
+    fn try_from(task: u32) -> Result<Self, WorldError> {
         match task {
             1 => Ok(Task::PushLeft),
             2 => Ok(Task::PushLeftPastObstacle),
@@ -65,9 +65,10 @@ impl TryFrom<u8> for Task {
 }
 
 /// Where the manipulated object starts: the paper's "seen" and "unseen" layouts.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Default)]
 pub enum Scenario {
     /// On one of the eight start markers.
+    #[default]
     Seen,
     /// Elsewhere on the start area, clear of every marker.
     Unseen,
@@ -87,27 +88,52 @@ impl FromStr for Scenario {
     }
 }
 
-/// Everything a world is built from; the same config and the same robot motion give the same frames.
-#[derive(Debug, Clone, PartialEq)]
-pub struct WorldConfig {
-    /// The paper's task number, 1..=5 (validated by [`WorldConfig::task`]).
-    pub task: u8,
-    pub scenario: Scenario,
-    /// Picks the start marker (seen) or start position (unseen) and small pose jitter.
-    pub seed: u64,
-    /// Size of both views and of the mask image.
+/// The size of one rendered view, in pixels.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct ViewSize {
     pub width_px: u32,
     pub height_px: u32,
 }
 
+impl Default for ViewSize {
+    fn default() -> Self {
+        ViewSize {
+            width_px: 640,
+            height_px: 480,
+        }
+    }
+}
+
+impl ViewSize {
+    /// Pixels in one image of this size.
+    pub fn pixels(&self) -> usize {
+        self.width_px as usize * self.height_px as usize
+    }
+}
+
+/// Everything a world is built from; the same config and the same robot motion give the same frames.
+#[derive(Debug, Clone, PartialEq)]
+pub struct WorldConfig {
+    /// The paper's task number, 1..=5, as `[world] task` holds it (validated by [`WorldConfig::task`]).
+    pub task: u32,
+    pub scenario: Scenario,
+    /// Picks the start marker (seen) or start position (unseen) and small pose jitter.
+    pub seed: u64,
+    /// Size of the agent view and of its label image.
+    pub agent: ViewSize,
+    /// Size of the hand view.
+    pub hand: ViewSize,
+}
+
 impl Default for WorldConfig {
+    /// Task 1, seen, seed 0, both views 640x480: the embedded deployment's defaults.
     fn default() -> Self {
         WorldConfig {
             task: 1,
             scenario: Scenario::Seen,
             seed: 0,
-            width_px: 640,
-            height_px: 480,
+            agent: ViewSize::default(),
+            hand: ViewSize::default(),
         }
     }
 }
@@ -121,11 +147,14 @@ impl WorldConfig {
     /// Checks every field; `World::new` calls it.
     pub fn validate(&self) -> Result<Task, WorldError> {
         let side_ok = |px: u32| (16..=4096).contains(&px);
-        if !side_ok(self.width_px) || !side_ok(self.height_px) {
-            return Err(WorldError::ImageSize {
-                width_px: self.width_px,
-                height_px: self.height_px,
-            });
+        for (view, size) in [("agent", self.agent), ("hand", self.hand)] {
+            if !side_ok(size.width_px) || !side_ok(size.height_px) {
+                return Err(WorldError::ImageSize {
+                    view,
+                    width_px: size.width_px,
+                    height_px: size.height_px,
+                });
+            }
         }
         self.task()
     }
@@ -137,7 +166,7 @@ mod tests {
 
     #[test]
     fn tasks_outside_one_to_five_are_named_in_the_error() {
-        for task in [0u8, 6, 255] {
+        for task in [0u32, 6, 255, u32::MAX] {
             let err = WorldConfig {
                 task,
                 ..WorldConfig::default()
@@ -147,12 +176,12 @@ mod tests {
             assert_eq!(err, WorldError::UnknownTask { task });
             assert!(err.to_string().contains("1..=5"));
         }
-        for task in 1..=5u8 {
+        for task in 1..=5u32 {
             let cfg = WorldConfig {
                 task,
                 ..WorldConfig::default()
             };
-            assert_eq!(cfg.validate().unwrap().number(), task);
+            assert_eq!(u32::from(cfg.validate().unwrap().number()), task);
         }
     }
 
@@ -165,14 +194,24 @@ mod tests {
     }
 
     #[test]
-    fn tiny_images_are_rejected() {
+    fn tiny_images_are_rejected_naming_the_view() {
         let cfg = WorldConfig {
-            width_px: 8,
+            task: 1,
+            hand: ViewSize {
+                width_px: 8,
+                height_px: 480,
+            },
             ..WorldConfig::default()
         };
+        let err = cfg.validate().unwrap_err();
         assert!(matches!(
-            cfg.validate(),
-            Err(WorldError::ImageSize { width_px: 8, .. })
+            err,
+            WorldError::ImageSize {
+                view: "hand",
+                width_px: 8,
+                ..
+            }
         ));
+        assert!(err.to_string().contains("hand"));
     }
 }

@@ -6,15 +6,19 @@ pub enum WorldError {
     #[error(
         "world.task = {task} is not a task of the paper: use 1..=5 (1 push left, 2 push left past the red box, 3 push right, 4 push right past the red box, 5 wipe the pea off)"
     )]
-    UnknownTask { task: u8 },
+    UnknownTask { task: u32 },
     #[error(
         "world.scenario = {value:?} is unknown: use \"seen\" (start on a marker) or \"unseen\" (start elsewhere)"
     )]
     UnknownScenario { value: String },
     #[error(
-        "world image size {width_px}x{height_px} is unusable: both sides must be in 16..=4096 pixels"
+        "{view} view size {width_px}x{height_px} is unusable: both sides must be in 16..=4096 pixels"
     )]
-    ImageSize { width_px: u32, height_px: u32 },
+    ImageSize {
+        view: &'static str,
+        width_px: u32,
+        height_px: u32,
+    },
     #[error(
         "{what} buffer holds {got} bytes but a {width_px}x{height_px} image needs {expected}: loan a slice of that length"
     )]

@@ -8,7 +8,8 @@
 //! let mut world = World::new(&WorldConfig { task: 3, ..WorldConfig::default() })?;
 //! // Each camera period: step with the robot's TCP, then render into the loaned slices.
 //! world.step(&TcpPose::pointing_down([0.0, -0.45, 0.10]), 0.0, 1.0 / 30.0)?;
-//! let (mut agent, mut hand) = (vec![0u8; world.rgb_len()], vec![0u8; world.rgb_len()]);
+//! let mut agent = vec![0u8; world.agent_rgb_len()];
+//! let mut hand = vec![0u8; world.hand_rgb_len()];
 //! let mut labels = vec![0u8; world.labels_len()];
 //! world.render_agent_view(&mut agent)?;
 //! world.render_hand_view(&mut hand)?;
@@ -27,7 +28,7 @@ pub mod table;
 pub mod tool;
 pub mod world;
 
-pub use config::{Scenario, Task, WorldConfig};
+pub use config::{Scenario, Task, ViewSize, WorldConfig};
 pub use error::WorldError;
 pub use objects::{ObjectKind, ObjectState};
 pub use tool::TcpPose;

@@ -1,7 +1,7 @@
 //! The world the camera service drives: step it with the robot's TCP, render its views, check success.
 
 use crate::WorldError;
-use crate::config::{Task, WorldConfig};
+use crate::config::{Task, ViewSize, WorldConfig};
 use crate::layout::initial_objects;
 use crate::objects::{ObjectKind, ObjectState};
 use crate::physics::Physics;
@@ -10,15 +10,16 @@ use crate::render::camera::Camera;
 use crate::table;
 use crate::tool::{PARKED_TCP, TcpPose, ToolPose};
 
-/// One episode of one task: objects, tool, cameras and renderer scratch.
+/// One episode of one task: objects, tool, cameras and each view's renderer scratch.
 pub struct World {
     task: Task,
     physics: Physics,
     tool: ToolPose,
     agent_camera: Camera,
-    renderer: Renderer,
-    width_px: u32,
-    height_px: u32,
+    agent: ViewSize,
+    hand: ViewSize,
+    agent_renderer: Renderer,
+    hand_renderer: Renderer,
 }
 
 impl World {
@@ -30,10 +31,11 @@ impl World {
             task,
             physics: Physics::new(initial_objects(task, config.scenario, config.seed)),
             tool,
-            agent_camera: Camera::agent(config.width_px, config.height_px),
-            renderer: Renderer::new(config.width_px, config.height_px),
-            width_px: config.width_px,
-            height_px: config.height_px,
+            agent_camera: Camera::agent(config.agent.width_px, config.agent.height_px),
+            agent: config.agent,
+            hand: config.hand,
+            agent_renderer: Renderer::new(config.agent.width_px, config.agent.height_px),
+            hand_renderer: Renderer::new(config.hand.width_px, config.hand.height_px),
         })
     }
 
@@ -101,18 +103,27 @@ impl World {
         self.physics.penetration_m(a, b)
     }
 
-    /// Bytes an RGB8 view needs: width * height * 3.
-    pub fn rgb_len(&self) -> usize {
-        self.renderer.rgb_len()
+    /// Bytes the agent view needs: width * height * 3 (RGB8).
+    pub fn agent_rgb_len(&self) -> usize {
+        self.agent.pixels() * 3
     }
 
-    /// Bytes the label image needs: width * height.
+    /// Bytes the hand view needs: width * height * 3 (RGB8).
+    pub fn hand_rgb_len(&self) -> usize {
+        self.hand.pixels() * 3
+    }
+
+    /// Bytes the label image needs: one per agent-view pixel.
     pub fn labels_len(&self) -> usize {
-        self.renderer.labels_len()
+        self.agent.pixels()
     }
 
-    pub fn size_px(&self) -> (u32, u32) {
-        (self.width_px, self.height_px)
+    pub fn agent_size(&self) -> ViewSize {
+        self.agent
+    }
+
+    pub fn hand_size(&self) -> ViewSize {
+        self.hand
     }
 
     /// The fixed agent-view camera, to project base-frame points into its image.
@@ -122,31 +133,30 @@ impl World {
 
     /// The wrist camera where the tool is now.
     pub fn hand_camera(&self) -> Camera {
-        Camera::hand(&self.tool, self.width_px, self.height_px)
+        Camera::hand(&self.tool, self.hand.width_px, self.hand.height_px)
     }
 
-    /// Renders the agent view into `rgb` (RGB8, row-major, [`World::rgb_len`] bytes), e.g. a loan.
+    /// Renders the agent view into `rgb` (RGB8, row-major, [`World::agent_rgb_len`] bytes),
+    /// e.g. a loaned sample.
     pub fn render_agent_view(&mut self, rgb: &mut [u8]) -> Result<(), WorldError> {
-        self.renderer
-            .rgb(&self.agent_camera, self.physics.objects(), &self.tool, rgb)
+        let objects = self.physics.objects();
+        self.agent_renderer
+            .rgb(&self.agent_camera, objects, &self.tool, rgb)
     }
 
-    /// Renders the hand view into `rgb` (RGB8, row-major, [`World::rgb_len`] bytes).
+    /// Renders the hand view into `rgb` (RGB8, row-major, [`World::hand_rgb_len`] bytes).
     pub fn render_hand_view(&mut self, rgb: &mut [u8]) -> Result<(), WorldError> {
         let camera = self.hand_camera();
-        self.renderer
+        self.hand_renderer
             .rgb(&camera, self.physics.objects(), &self.tool, rgb)
     }
 
     /// Renders the agent view's ground-truth labels into `labels` ([`World::labels_len`] bytes):
     /// [`ObjectKind::label`] where a task object is visible, 0 elsewhere (the gripper occludes).
     pub fn render_agent_labels(&mut self, labels: &mut [u8]) -> Result<(), WorldError> {
-        self.renderer.labels(
-            &self.agent_camera,
-            self.physics.objects(),
-            &self.tool,
-            labels,
-        )
+        let objects = self.physics.objects();
+        self.agent_renderer
+            .labels(&self.agent_camera, objects, &self.tool, labels)
     }
 
     fn find(&self, kind: ObjectKind) -> Option<&ObjectState> {

@@ -54,7 +54,7 @@ fn the_box_moves_only_when_the_tool_is_low_enough_to_touch_it() {
 
 #[test]
 fn pushing_from_behind_carries_the_box_to_its_goal() {
-    for (task, goal) in [(1u8, RED_GOAL_XY_M), (3, BLUE_GOAL_XY_M)] {
+    for (task, goal) in [(1u32, RED_GOAL_XY_M), (3, BLUE_GOAL_XY_M)] {
         for seed in 0..4 {
             let mut w = world(task, seed);
             let start = w.objects()[0];

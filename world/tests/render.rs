@@ -5,7 +5,9 @@ mod support;
 use flowrt_world::objects::Footprint;
 use flowrt_world::render::camera::Camera;
 use flowrt_world::render::scene::PEA_SIDES;
-use flowrt_world::{ObjectKind, ObjectState, Scenario, TcpPose, World, WorldConfig, WorldError};
+use flowrt_world::{
+    ObjectKind, ObjectState, Scenario, TcpPose, ViewSize, World, WorldConfig, WorldError,
+};
 use glam::Vec3;
 use support::world;
 
@@ -131,7 +133,7 @@ fn looks_like(kind: ObjectKind, [r, g, b]: [u8; 3]) -> bool {
 #[test]
 fn masks_match_an_independent_rendering_and_the_rgb_colours() {
     for (task, scenario, seed) in [
-        (2u8, Scenario::Seen, 0u64),
+        (2u32, Scenario::Seen, 0u64),
         (4, Scenario::Unseen, 5),
         (5, Scenario::Seen, 3),
         (5, Scenario::Unseen, 8),
@@ -147,7 +149,7 @@ fn masks_match_an_independent_rendering_and_the_rgb_colours() {
         let mut labels = vec![0u8; w.labels_len()];
         w.render_agent_labels(&mut labels).unwrap();
         let expected = silhouettes(w.agent_camera(), w.objects());
-        let mut rgb = vec![0u8; w.rgb_len()];
+        let mut rgb = vec![0u8; w.agent_rgb_len()];
         w.render_agent_view(&mut rgb).unwrap();
         for object in w.objects() {
             let label = object.kind.label();
@@ -222,7 +224,7 @@ fn is_table([r, g, b]: [u8; 3]) -> bool {
 fn agent_view_shows_floor_table_and_a_dark_box_where_expected() {
     let mut w = world(1, 4);
     park(&mut w);
-    let mut rgb = vec![0u8; w.rgb_len()];
+    let mut rgb = vec![0u8; w.agent_rgb_len()];
     w.render_agent_view(&mut rgb).unwrap();
     let cam = *w.agent_camera();
     let b = w.objects()[0];
@@ -264,7 +266,7 @@ fn hand_view_shows_the_table_below_the_tool_and_the_gripper_at_the_bottom() {
         1.0 / 30.0,
     )
     .unwrap();
-    let mut rgb = vec![0u8; w.rgb_len()];
+    let mut rgb = vec![0u8; w.hand_rgb_len()];
     w.render_hand_view(&mut rgb).unwrap();
     assert!(
         looks_like(ObjectKind::BlackBox, pixel(&rgb, W / 2, H / 2)),
@@ -304,4 +306,31 @@ fn buffers_of_the_wrong_size_are_refused_with_the_size_needed() {
         w.step(&TcpPose::pointing_down([0.0, -0.5, 0.1]), 0.0, 0.0)
             .is_err()
     );
+}
+
+#[test]
+fn each_view_renders_at_its_own_size() {
+    let small = ViewSize {
+        width_px: 320,
+        height_px: 240,
+    };
+    let config = WorldConfig {
+        task: 5,
+        hand: small,
+        ..WorldConfig::default()
+    };
+    let mut w = World::new(&config).unwrap();
+    w.step(&TcpPose::pointing_down([0.2, -0.7, 0.10]), 0.04, 1.0 / 30.0)
+        .unwrap();
+    assert_eq!(
+        (w.agent_rgb_len(), w.hand_rgb_len(), w.labels_len()),
+        (W * H * 3, 320 * 240 * 3, W * H)
+    );
+    let mut hand = vec![0u8; w.hand_rgb_len()];
+    w.render_hand_view(&mut hand).unwrap();
+    let centre = 3 * (120 * 320 + 160);
+    assert!(is_table([hand[centre], hand[centre + 1], hand[centre + 2]]));
+    let mut agent_sized = vec![0u8; w.agent_rgb_len()];
+    assert!(w.render_hand_view(&mut agent_sized).is_err());
+    w.render_agent_view(&mut agent_sized).unwrap();
 }

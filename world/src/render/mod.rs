@@ -31,16 +31,6 @@ impl Renderer {
         }
     }
 
-    /// Bytes of an RGB8 view.
-    pub fn rgb_len(&self) -> usize {
-        self.depth.len() * 3
-    }
-
-    /// Bytes of a label image.
-    pub fn labels_len(&self) -> usize {
-        self.depth.len()
-    }
-
     /// Draws the scene through `camera` into `rgb` (RGB8, row-major, no padding).
     pub fn rgb(
         &mut self,
@@ -49,7 +39,7 @@ impl Renderer {
         tool: &ToolPose,
         rgb: &mut [u8],
     ) -> Result<(), WorldError> {
-        self.check("RGB view", rgb.len(), self.rgb_len())?;
+        self.check("RGB view", rgb.len(), self.depth.len() * 3)?;
         for pixel in rgb.chunks_exact_mut(3) {
             pixel.copy_from_slice(&FLOOR_RGB);
         }
@@ -65,7 +55,7 @@ impl Renderer {
         tool: &ToolPose,
         labels: &mut [u8],
     ) -> Result<(), WorldError> {
-        self.check("label image", labels.len(), self.labels_len())?;
+        self.check("label image", labels.len(), self.depth.len())?;
         labels.fill(0);
         self.draw(camera, objects, tool, Labels(labels), |face| face.label);
         Ok(())

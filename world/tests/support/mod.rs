@@ -11,7 +11,7 @@ pub const SPEED_M_S: f64 = 0.08;
 /// Gripper opening for pushing a box's 6 cm face with both fingers.
 pub const PUSH_WIDTH_M: f64 = 0.03;
 
-pub fn world(task: u8, seed: u64) -> World {
+pub fn world(task: u32, seed: u64) -> World {
     World::new(&WorldConfig {
         task,
         seed,
