@@ -32,7 +32,7 @@ fn both_views(world: &mut World, agent: &mut [u8], hand: &mut [u8]) {
 
 fn bench_world(c: &mut Criterion) {
     let mut w = world();
-    let (mut agent, mut hand) = (vec![0u8; w.rgb_len()], vec![0u8; w.rgb_len()]);
+    let (mut agent, mut hand) = (vec![0u8; w.agent_rgb_len()], vec![0u8; w.hand_rgb_len()]);
     let mut labels = vec![0u8; w.labels_len()];
     c.bench_function("world/agent+hand 640x480", |b| {
         b.iter(|| both_views(&mut w, black_box(&mut agent), black_box(&mut hand)))
