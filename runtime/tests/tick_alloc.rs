@@ -51,8 +51,11 @@ pub extern "C" fn calloc(n: usize, size: usize) -> *mut c_void {
 }
 
 /// Counts, then forwards to glibc.
+///
+/// # Safety
+/// As for libc's `realloc`: `ptr` is null or came from this allocator family and is not yet freed.
 #[unsafe(no_mangle)]
-pub extern "C" fn realloc(ptr: *mut c_void, size: usize) -> *mut c_void {
+pub unsafe extern "C" fn realloc(ptr: *mut c_void, size: usize) -> *mut c_void {
     bump();
     // SAFETY: forwards the caller's request unchanged.
     unsafe { __libc_realloc(ptr, size) }
@@ -182,7 +185,11 @@ fn scheduler_and_interpolator_ticks_allocate_nothing() {
                 chunk.chunk_id = next_id;
                 chunk.t_obs_ns = req.request_ns;
                 chunk.timing.request_seq = req.seq;
-                chunk.actions[2][0] = if next_id % 5 == 0 { f64::NAN } else { 0.001 };
+                chunk.actions[2][0] = if next_id.is_multiple_of(5) {
+                    f64::NAN
+                } else {
+                    0.001
+                };
                 in_flight = Some((now_ns + 150_000_000, chunk));
                 next_id += 1;
             }

@@ -3,6 +3,11 @@
 //! them per chunk (pipelined or sync), and say when to ask for the next one. No sockets, no IPC;
 //! nothing allocates after construction.
 //!
+//! Each servo tick, after reading the newest robot state: [`Scheduler::tick`] (it records the
+//! state, takes a chunk if one arrived); publish its `infer_request` and `events()`; then hand its
+//! [`Command`] to [`crate::motion::CartesianInterpolator`] (`Track` -> `track`, `Hold`/`Stop` ->
+//! `stop`) and step that with `update`.
+//!
 //! ```
 //! use flowrt_runtime::msg::{ActionChunk, EventKind, RobotState};
 //! use flowrt_runtime::schedule::{Command, ScheduleConfig, Scheduler};

@@ -107,6 +107,16 @@ impl Scheduler {
         }
     }
 
+    /// Forgets the current and the pending chunk (after a fault or a reconnect): stops, asks for a
+    /// fresh chunk and raises `Resumed` when one runs. Keeps the history, the latency estimate and
+    /// the chunk-id order.
+    pub fn reset(&mut self) {
+        self.pending = None;
+        if self.phase != Phase::Idle {
+            self.phase = Phase::Starved;
+        }
+    }
+
     /// The moving estimate of the inference latency `[ns]`.
     pub fn latency_estimate_ns(&self) -> u64 {
         self.latency.ns()

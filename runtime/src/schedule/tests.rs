@@ -265,6 +265,30 @@ fn late_then_starved_then_resumed_without_a_jump() {
     assert!((w.pose.position_m - home.position_m).length() < 0.003);
 }
 
+#[test]
+fn reset_drops_the_chunks_and_resumes_on_a_fresh_one() {
+    let mut sim = Sim::new(cfg(Mode::Pipelined));
+    sim.tick(None);
+    sim.tick(Some(&chunk(1, sim.now_ns, STEP)));
+    sim.tick(Some(&chunk(2, sim.now_ns, STEP)));
+    sim.sched.reset();
+    let out = sim.tick(None);
+    assert_eq!(out.command, Command::Stop);
+    assert_eq!(out.events()[0].kind, EventKind::Requested.code());
+    assert_eq!(out.events().len(), 1);
+    assert!(out.infer_request.is_some(), "asks for a fresh chunk");
+    // The old successor is gone, its id still counts.
+    let again = chunk(2, sim.now_ns, STEP);
+    assert_eq!(rejected(&mut sim, &again).0, Reason::OutOfOrder);
+    let out = sim.tick(Some(&chunk(3, sim.now_ns, STEP)));
+    let kinds: Vec<_> = out.events().iter().map(|e| e.kind).collect();
+    assert_eq!(
+        kinds,
+        [EventKind::Accepted.code(), EventKind::Resumed.code()]
+    );
+    assert!(matches!(out.command, Command::Track(w) if w.chunk_id == 3));
+}
+
 fn rejected(sim: &mut Sim, c: &ActionChunk) -> (Reason, f64) {
     let out = sim.tick(Some(c));
     let e = out.events()[0];
