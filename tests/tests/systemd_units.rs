@@ -1,0 +1,114 @@
+//! The systemd units in deploy/systemd pass `systemd-analyze verify` without a single warning and
+//! carry what a control-PC deployment relies on: Type=notify with a watchdog, restart on failure,
+//! the dedicated user, the shared config path, and the start order servo -> camera -> predictor ->
+//! policy. The service binaries are stood in by stubs (they are tested by their own tests); what
+//! is verified here is the units themselves.
+
+use std::path::{Path, PathBuf};
+use std::process::Command;
+
+fn units_dir() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("../deploy/systemd")
+}
+
+fn unit(name: &str) -> String {
+    std::fs::read_to_string(units_dir().join(name)).unwrap_or_else(|e| panic!("{name}: {e}"))
+}
+
+const SERVICES: [&str; 5] = ["servo", "camera", "predictor", "policy", "recorder"];
+
+#[test]
+fn units_pass_systemd_analyze_verify_without_warnings() {
+    let tmp = tempfile::tempdir().unwrap();
+    let bin = tmp.path().join("bin");
+    std::fs::create_dir(&bin).unwrap();
+    let mut files = Vec::new();
+    for entry in std::fs::read_dir(units_dir()).unwrap() {
+        let path = entry.unwrap().path();
+        let name = path.file_name().unwrap().to_string_lossy().into_owned();
+        let text = std::fs::read_to_string(&path).unwrap();
+        if let Some(stem) = name.strip_suffix(".service") {
+            let stub = bin.join(stem);
+            std::fs::write(&stub, "#!/bin/sh\n").unwrap();
+            let executable = std::os::unix::fs::PermissionsExt::from_mode(0o755);
+            std::fs::set_permissions(&stub, executable).unwrap();
+        }
+        let out = tmp.path().join(&name);
+        std::fs::write(
+            &out,
+            text.replace("/usr/local/bin/", &format!("{}/", bin.display())),
+        )
+        .unwrap();
+        files.push(out);
+    }
+    assert_eq!(
+        files.len(),
+        SERVICES.len() + 1,
+        "one unit per service plus flowrt.target"
+    );
+    let out = Command::new("systemd-analyze")
+        .arg("verify")
+        .args(&files)
+        .output()
+        .expect("systemd-analyze is needed (Debian package systemd); .ci/run installs it");
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(out.status.success(), "{stderr}");
+    assert!(stderr.trim().is_empty(), "warnings: {stderr}");
+}
+
+#[test]
+fn every_service_is_notify_watchdogged_restarted_and_unprivileged() {
+    for s in SERVICES {
+        let text = unit(&format!("flowrt-{s}.service"));
+        for line in [
+            "Type=notify",
+            "Restart=on-failure",
+            "User=flowrt",
+            "PartOf=flowrt.target",
+            "WantedBy=flowrt.target",
+        ] {
+            assert!(
+                text.lines().any(|l| l == line),
+                "flowrt-{s}.service lacks {line}"
+            );
+        }
+        assert!(
+            text.contains("WatchdogSec="),
+            "flowrt-{s}.service has no watchdog"
+        );
+        assert!(
+            text.contains(&format!(
+                "ExecStart=/usr/local/bin/flowrt-{s} --config /etc/flowrt/flowrt.toml"
+            )),
+            "flowrt-{s}.service does not read /etc/flowrt/flowrt.toml"
+        );
+    }
+    let servo = unit("flowrt-servo.service");
+    assert!(
+        servo.contains("LimitRTPRIO=")
+            && servo.contains("LimitMEMLOCK=infinity")
+            && servo.contains("CPUAffinity=")
+    );
+}
+
+#[test]
+fn services_start_in_dependency_order() {
+    for (service, after) in [
+        ("camera", "servo"),
+        ("predictor", "camera"),
+        ("policy", "predictor"),
+    ] {
+        let text = unit(&format!("flowrt-{service}.service"));
+        assert!(
+            text.contains(&format!("After=flowrt-{after}.service")),
+            "{service} must start after {after}"
+        );
+    }
+    let target = unit("flowrt.target");
+    for s in SERVICES {
+        assert!(
+            target.contains(&format!("flowrt-{s}.service")),
+            "flowrt.target does not pull in {s}"
+        );
+    }
+}
