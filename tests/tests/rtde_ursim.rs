@@ -682,3 +682,55 @@ fn the_config_file_sets_the_model_the_controller_version_and_the_start_state() {
     assert_eq!(client.sample().robot_mode, RobotMode::PowerOff.code());
     assert_eq!(client.sample().actual_q_rad, q);
 }
+
+#[test]
+fn oversized_recipes_and_endless_lines_are_refused() {
+    let sim = Ursim::start(&[]);
+    let mut s = TcpStream::connect(sim.rtde).expect("the RTDE port accepts");
+    s.set_read_timeout(Some(TIMEOUT))
+        .expect("setting a timeout");
+    let mut reply = [0u8; 8192];
+    // 200 x VECTOR6D is 9,600 bytes a package: over the package limit.
+    let names = vec!["actual_q"; 200].join(",");
+    let n = {
+        let mut buf = [0u8; 4096];
+        let n = encode(
+            &Message::SetupOutputs {
+                frequency_hz: 500.0,
+                names: &names,
+            },
+            &mut buf,
+        )
+        .expect("encoding a request");
+        s.write_all(&buf[..n]).expect("sending a request");
+        let mut got = 0;
+        // A text message explaining the refusal, then the reply.
+        loop {
+            s.read_exact(&mut reply[..3]).expect("reading a header");
+            let size = u16::from_be_bytes([reply[0], reply[1]]) as usize;
+            s.read_exact(&mut reply[3..size]).expect("reading a body");
+            got += 1;
+            if reply[2] == b'O' || got > 2 {
+                break size;
+            }
+        }
+    };
+    assert!(matches!(
+        decode(&reply[..n], Sender::Controller),
+        Ok(Message::SetupOutputsReply { recipe_id: 0, .. })
+    ));
+
+    let mut dash = TcpStream::connect(sim.dashboard).expect("the dashboard accepts");
+    dash.set_read_timeout(Some(TIMEOUT))
+        .expect("setting a timeout");
+    dash.write_all(&[b'x'; 10_000]).expect("sending");
+    let mut answer = String::new();
+    let _ = dash.read_to_string(&mut answer);
+    assert!(answer.contains("error: line longer than"), "{answer}");
+    let mut fresh =
+        Dashboard::connect(sim.dashboard, TIMEOUT).expect("the dashboard still accepts");
+    assert_eq!(
+        fresh.robot_mode().expect("robotmode answers"),
+        RobotMode::Running
+    );
+}

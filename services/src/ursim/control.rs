@@ -3,25 +3,19 @@
 //! Commands: `protective-stop`, `estop`, `estop-release`, `delay MS [JITTER_MS]`, `drop N`,
 //! `freeze on|off`, `close`, `refuse on|off`, `counters`, `state`.
 
+use super::line_server::{self, After};
 use super::sim::Sim;
-use std::io::{BufRead, BufReader, Write};
 use std::net::TcpStream;
 use std::sync::Arc;
 use std::sync::atomic::Ordering;
 use std::time::Duration;
 
 pub fn serve(sim: Arc<Sim>, stream: TcpStream) {
-    let Ok(mut writer) = stream.try_clone() else {
-        return;
-    };
-    for line in BufReader::new(stream).lines() {
-        let Ok(line) = line else { return };
-        let answer = command(&sim, line.trim());
-        tracing::info!(command = line.trim(), answer, "control");
-        if writeln!(writer, "{answer}").is_err() {
-            return;
-        }
-    }
+    line_server::serve(stream, None, |line| {
+        let answer = command(&sim, line);
+        tracing::info!(command = line, answer, "control");
+        (answer, After::Continue)
+    });
 }
 
 fn on_off(arg: Option<&str>) -> Result<bool, String> {

@@ -10,6 +10,7 @@ pub mod control;
 pub mod controller;
 pub mod dashboard_server;
 pub mod faults;
+pub mod line_server;
 pub mod outputs;
 pub mod program;
 pub mod registers;

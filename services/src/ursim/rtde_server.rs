@@ -250,9 +250,25 @@ fn handle(sim: &Sim, session: &Session, msg: &Message<'_>) {
             } else {
                 let (sources, field_types) = resolved.into_iter().flatten().unzip();
                 let recipe_id = state.outputs.len() as u8 + 1;
+                let recipe = Recipe::new(recipe_id, field_types);
+                let len = recipe.package_len();
+                if len > MAX_PACKAGE_LEN {
+                    let why = format!(
+                        "output recipe makes {len}-byte packages, over {MAX_PACKAGE_LEN}: split it"
+                    );
+                    session.text_message(sim, TextLevel::Error, &why);
+                    session.reply(
+                        sim,
+                        &Message::SetupOutputsReply {
+                            recipe_id: 0,
+                            types: &types,
+                        },
+                    );
+                    return;
+                }
                 let every_ticks = ((max_hz / frequency_hz).round() as u64).max(1);
                 state.outputs.push(OutputRecipe {
-                    recipe: Recipe::new(recipe_id, field_types),
+                    recipe,
                     sources,
                     every_ticks,
                 });
