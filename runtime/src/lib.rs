@@ -4,6 +4,7 @@
 
 pub mod alloc;
 pub mod bus;
+pub mod health;
 pub mod msg;
 pub mod rt;
 pub mod time;

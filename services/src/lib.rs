@@ -1,3 +1,4 @@
 //! Library code of flowrt's services, shared by their binaries and the integration tests.
 
 pub mod ursim;
+pub mod up;

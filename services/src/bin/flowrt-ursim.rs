@@ -237,7 +237,18 @@ fn main() -> Result<()> {
     writeln!(out, "{ready}")?;
     out.flush()?;
     drop(out);
-    loop {
-        std::thread::park();
+    // Under systemd or `flowrt up`: report ready, then run until SIGTERM/SIGINT.
+    let stop = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
+    for signal in [signal_hook::consts::SIGINT, signal_hook::consts::SIGTERM] {
+        signal_hook::flag::register(signal, std::sync::Arc::clone(&stop))?;
     }
+    let mut health = flowrt_runtime::health::Health::from_env();
+    health.ready();
+    while !stop.load(std::sync::atomic::Ordering::Relaxed) {
+        health.watchdog();
+        std::thread::sleep(Duration::from_millis(50));
+    }
+    health.stopping();
+    tracing::info!("flowrt-ursim stopping");
+    Ok(())
 }

@@ -4,7 +4,12 @@
 use std::path::PathBuf;
 use std::process::ExitCode;
 
+use std::sync::Arc;
+use std::sync::atomic::AtomicBool;
+use std::time::Duration;
+
 use clap::{Parser, Subcommand};
+use flowrt_services::up::{Plan, Supervisor, SupervisorOptions, own_dir};
 use rt_config::Config;
 
 /// flowrt: an object-flow manipulation policy on a UR arm, in hard real time.
@@ -57,8 +62,29 @@ fn main() -> ExitCode {
         Command::Config {
             action: ConfigAction::Show { config },
         } => with_config(config.as_deref(), |cfg| print!("{}", cfg.to_toml())),
-        Command::Up { config, seconds } => with_config(config.as_deref(), |cfg| up(cfg, seconds)),
+        Command::Up { config, seconds } => {
+            init_logging();
+            match Config::load(config.as_deref())
+                .map_err(anyhow::Error::from)
+                .and_then(|cfg| up(&cfg, seconds))
+            {
+                Ok(code) => code,
+                Err(e) => {
+                    eprintln!("flowrt up: {e:#}");
+                    ExitCode::FAILURE
+                }
+            }
+        }
     }
+}
+
+fn init_logging() {
+    tracing_subscriber::fmt()
+        .with_env_filter(
+            tracing_subscriber::EnvFilter::try_from_default_env().unwrap_or_else(|_| "info".into()),
+        )
+        .with_writer(std::io::stderr)
+        .init();
 }
 
 fn check(files: &[PathBuf]) -> ExitCode {
@@ -93,56 +119,35 @@ fn with_config(path: Option<&std::path::Path>, run: impl FnOnce(&Config)) -> Exi
     }
 }
 
-/// Until the services exist (issues 3-8), `up` validates the deployment and shows what it runs.
-fn up(cfg: &Config, seconds: Option<f64>) {
-    let origin = if cfg == &Config::embedded() {
-        "embedded default"
-    } else {
-        "given file"
-    };
-    println!("flowrt up: configuration valid ({origin})");
-    println!(
-        "  robot: {:?} {:?} at {}:{} | servo {} Hz, {:?} clock",
-        cfg.robot.kind,
-        cfg.robot.model,
-        cfg.robot.host,
-        cfg.robot.rtde_port,
-        cfg.servo.rate_hz,
-        cfg.servo.clock
-    );
-    println!(
-        "  cadence: h_o={} h_f={} h_a={} h_e={} action_dt={} ms, {:?}",
-        cfg.cadence.h_o,
-        cfg.cadence.h_f,
-        cfg.cadence.h_a,
-        cfg.cadence.h_e,
-        cfg.cadence.action_dt_ms,
-        cfg.cadence.mode
-    );
-    println!(
-        "  cameras: agent {:?} {}x{}@{} | hand {:?} {}x{}@{}",
-        cfg.cameras.agent.backend,
-        cfg.cameras.agent.width,
-        cfg.cameras.agent.height,
-        cfg.cameras.agent.fps,
-        cfg.cameras.hand.backend,
-        cfg.cameras.hand.width,
-        cfg.cameras.hand.height,
-        cfg.cameras.hand.fps
-    );
-    println!(
-        "  models: predictor {:?} ({}) | policy {:?} ({}), {} DDIM steps",
-        cfg.predictor.model.preset,
-        cfg.predictor.model.weights,
-        cfg.policy.model.preset,
-        cfg.policy.model.weights,
-        cfg.policy.ddim_steps
-    );
-    println!("  bus namespace: {}", cfg.bus.namespace);
-    if let Some(s) = seconds {
-        println!("  (--seconds {s} noted)");
+/// Starts the deployment's services under supervision until `seconds` pass or a signal arrives.
+fn up(cfg: &Config, seconds: Option<f64>) -> anyhow::Result<ExitCode> {
+    let plan = Plan::for_config(cfg);
+    let run_dir = tempfile::Builder::new().prefix("flowrt-up-").tempdir()?;
+    // Every child reads the same effective configuration, embedded default or not.
+    let config = run_dir.path().join("flowrt.toml");
+    std::fs::write(&config, cfg.to_toml())?;
+    let stop = Arc::new(AtomicBool::new(false));
+    for signal in [signal_hook::consts::SIGINT, signal_hook::consts::SIGTERM] {
+        signal_hook::flag::register(signal, Arc::clone(&stop))?;
     }
-    println!(
-        "the services are not built yet: flowrt up starts them once they exist (see the open issues)"
-    );
+    let names: Vec<&str> = plan.services.iter().map(|s| s.name).collect();
+    eprintln!("flowrt up: starting {}", names.join(", "));
+    let options = SupervisorOptions {
+        config,
+        bin_dir: own_dir()?,
+        run_dir: run_dir.path().to_owned(),
+        duration: seconds.map(Duration::from_secs_f64),
+    };
+    let outcome = Supervisor::new(&plan, options, stop)?.run()?;
+    let restarts: Vec<String> = outcome
+        .restarts
+        .iter()
+        .map(|(n, r)| format!("{n} {r}"))
+        .collect();
+    eprintln!("flowrt up: stopped (restarts: {})", restarts.join(", "));
+    Ok(if outcome.clean {
+        ExitCode::SUCCESS
+    } else {
+        ExitCode::FAILURE
+    })
 }

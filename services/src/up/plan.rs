@@ -1,0 +1,101 @@
+//! Which services a configuration needs, in start order.
+
+use std::path::{Path, PathBuf};
+use std::time::Duration;
+
+use rt_config::{Config, RobotKind};
+
+/// One service of a deployment.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ServiceSpec {
+    /// Short name (`servo`, `camera`, ...), used in messages and `[rt.<name>]`.
+    pub name: &'static str,
+    /// Binary name, found next to the `flowrt` binary.
+    pub binary: &'static str,
+    /// How long it may take to report ready (model warm-up is slow on 2 cores).
+    pub ready_timeout: Duration,
+    /// Stopped before everything else on shutdown (the servo: the arm stops first).
+    pub stops_first: bool,
+}
+
+/// The services of a deployment, in start order.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Plan {
+    /// Start order; shutdown runs the `stops_first` ones first, then the rest in reverse.
+    pub services: Vec<ServiceSpec>,
+}
+
+const fn spec(
+    name: &'static str,
+    binary: &'static str,
+    ready_s: u64,
+    stops_first: bool,
+) -> ServiceSpec {
+    ServiceSpec {
+        name,
+        binary,
+        ready_timeout: Duration::from_secs(ready_s),
+        stops_first,
+    }
+}
+
+/// The services this version of flowrt has, in dependency order, with the condition under which a
+/// deployment needs each. Services still to be built (see the README's status) join this list as
+/// they land.
+fn needed(cfg: &Config) -> Vec<ServiceSpec> {
+    let mut services = Vec::new();
+    if cfg.robot.kind == RobotKind::Sim {
+        services.push(spec("ursim", "flowrt-ursim", 10, false));
+    }
+    services
+}
+
+impl Plan {
+    /// The plan for `cfg`.
+    pub fn for_config(cfg: &Config) -> Self {
+        Self {
+            services: needed(cfg),
+        }
+    }
+
+    /// The binaries' paths in `dir`, or the list of missing ones.
+    pub fn binaries(&self, dir: &Path) -> Result<Vec<PathBuf>, Vec<PathBuf>> {
+        let paths: Vec<PathBuf> = self.services.iter().map(|s| dir.join(s.binary)).collect();
+        let missing: Vec<PathBuf> = paths.iter().filter(|p| !p.exists()).cloned().collect();
+        if missing.is_empty() {
+            Ok(paths)
+        } else {
+            Err(missing)
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_simulated_robot_starts_the_simulator_first() {
+        let plan = Plan::for_config(&Config::embedded());
+        assert_eq!(plan.services[0].name, "ursim");
+    }
+
+    #[test]
+    fn a_real_robot_starts_no_simulator() {
+        let cfg = Config::from_toml_str("[robot]\nkind = \"ur\"\nhost = \"192.0.2.1\"\n", "t.toml")
+            .unwrap();
+        assert!(
+            Plan::for_config(&cfg)
+                .services
+                .iter()
+                .all(|s| s.name != "ursim")
+        );
+    }
+
+    #[test]
+    fn missing_binaries_are_listed() {
+        let plan = Plan::for_config(&Config::embedded());
+        let missing = plan.binaries(Path::new("/nonexistent")).unwrap_err();
+        assert_eq!(missing[0], Path::new("/nonexistent/flowrt-ursim"));
+    }
+}

@@ -1,0 +1,238 @@
+//! The supervision loop: start in order, watch, restart with backoff, stop in order.
+
+use std::io::IsTerminal;
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::time::{Duration, Instant};
+
+use super::child::{State, Supervised};
+use super::plan::Plan;
+
+/// How long a stopping service may take before it is killed.
+const STOP_GRACE: Duration = Duration::from_secs(5);
+/// How often the loop looks at its children.
+const POLL: Duration = Duration::from_millis(50);
+
+/// Settings of one `flowrt up` run.
+#[derive(Debug, Clone)]
+pub struct SupervisorOptions {
+    /// The effective configuration file every child reads.
+    pub config: PathBuf,
+    /// Where the binaries are.
+    pub bin_dir: PathBuf,
+    /// Directory for the notify sockets.
+    pub run_dir: PathBuf,
+    /// Stop after this long (None: until a signal).
+    pub duration: Option<Duration>,
+}
+
+/// How a run ended.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct Outcome {
+    /// Restarts per service, in start order.
+    pub restarts: Vec<(&'static str, u32)>,
+    /// Whether every service stopped cleanly (exit 0 on SIGTERM).
+    pub clean: bool,
+}
+
+/// Runs a plan.
+pub struct Supervisor {
+    children: Vec<Supervised>,
+    stop: Arc<AtomicBool>,
+    options: SupervisorOptions,
+}
+
+impl Supervisor {
+    /// Prepares the children of `plan`; `stop` is set by the signal handler.
+    pub fn new(
+        plan: &Plan,
+        options: SupervisorOptions,
+        stop: Arc<AtomicBool>,
+    ) -> anyhow::Result<Self> {
+        let binaries = plan.binaries(&options.bin_dir).map_err(|missing| {
+            let names: Vec<String> = missing.iter().map(|p| p.display().to_string()).collect();
+            anyhow::anyhow!(
+                "missing service binaries: {}; build them with `cargo build --release --workspace`",
+                names.join(", ")
+            )
+        })?;
+        let mut children = Vec::new();
+        for (spec, binary) in plan.services.iter().zip(binaries) {
+            children.push(Supervised::new(
+                spec.clone(),
+                binary,
+                &options.config,
+                &options.run_dir,
+            )?);
+        }
+        Ok(Self {
+            children,
+            stop,
+            options,
+        })
+    }
+
+    /// Starts every service in order, supervises until the time is up or a signal arrives, and
+    /// stops them in order.
+    pub fn run(mut self) -> anyhow::Result<Outcome> {
+        let started = Instant::now();
+        let deadline = self.options.duration.map(|d| started + d);
+        for i in 0..self.children.len() {
+            self.start_and_wait_ready(i)?;
+            if self.stop_requested(deadline) {
+                break;
+            }
+        }
+        let mut last_line = Instant::now();
+        while !self.stop_requested(deadline) {
+            self.supervise_once();
+            if last_line.elapsed()
+                >= Duration::from_secs(if std::io::stderr().is_terminal() {
+                    1
+                } else {
+                    5
+                })
+            {
+                self.print_status(started);
+                last_line = Instant::now();
+            }
+            std::thread::sleep(POLL);
+        }
+        if std::io::stderr().is_terminal() {
+            eprintln!();
+        }
+        Ok(self.shutdown())
+    }
+
+    fn stop_requested(&self, deadline: Option<Instant>) -> bool {
+        self.stop.load(Ordering::Relaxed) || deadline.is_some_and(|d| Instant::now() >= d)
+    }
+
+    fn start_and_wait_ready(&mut self, i: usize) -> anyhow::Result<()> {
+        let timeout = self.children[i].spec.ready_timeout;
+        let name = self.children[i].spec.name;
+        self.children[i]
+            .spawn()
+            .map_err(|e| anyhow::anyhow!("cannot start flowrt-{name}: {e}"))?;
+        let since = Instant::now();
+        loop {
+            self.children[i].poll_notes();
+            if matches!(self.children[i].state, State::Running { .. }) {
+                tracing::info!("{name} ready after {:.1} s", since.elapsed().as_secs_f64());
+                return Ok(());
+            }
+            if let Some(status) = self.children[i].exited() {
+                anyhow::bail!("{name} exited during start-up ({status}); see its messages above");
+            }
+            if since.elapsed() > timeout {
+                self.children[i].stop(STOP_GRACE);
+                anyhow::bail!("{name} did not report ready within {} s", timeout.as_secs());
+            }
+            if self.stop.load(Ordering::Relaxed) {
+                return Ok(());
+            }
+            std::thread::sleep(POLL);
+        }
+    }
+
+    fn supervise_once(&mut self) {
+        let now = Instant::now();
+        for child in &mut self.children {
+            child.poll_notes();
+            match child.state {
+                State::Starting { .. } | State::Running { .. } => {
+                    if let Some(status) = child.exited() {
+                        let wait = child.schedule_restart(now);
+                        eprintln!(
+                            "flowrt up: {} exited ({status}); restart {} in {} ms",
+                            child.spec.name,
+                            child.restarts,
+                            wait.as_millis()
+                        );
+                    }
+                }
+                State::Backoff { at } if now >= at => match child.spawn() {
+                    Ok(()) => eprintln!(
+                        "flowrt up: {} restarted (restart {})",
+                        child.spec.name, child.restarts
+                    ),
+                    Err(e) => {
+                        let wait = child.schedule_restart(now);
+                        eprintln!(
+                            "flowrt up: cannot restart {}: {e}; next try in {} ms",
+                            child.spec.name,
+                            wait.as_millis()
+                        );
+                    }
+                },
+                State::Backoff { .. } | State::Stopped => {}
+            }
+        }
+    }
+
+    fn print_status(&self, started: Instant) {
+        let mut line = format!("[{:>5.0} s]", started.elapsed().as_secs_f64());
+        for c in &self.children {
+            let state = match c.state {
+                State::Starting { .. } => "starting",
+                State::Running { .. } => "up",
+                State::Backoff { .. } => "restarting",
+                State::Stopped => "stopped",
+            };
+            line.push_str(&format!(" | {} {state}", c.spec.name));
+            if c.restarts > 0 {
+                line.push_str(&format!(" (restarts {})", c.restarts));
+            }
+            if let Some(s) = &c.status {
+                line.push_str(&format!(": {s}"));
+            }
+        }
+        if std::io::stderr().is_terminal() {
+            eprint!("\r\x1b[2K{line}");
+        } else {
+            eprintln!("{line}");
+        }
+    }
+
+    /// Stops the `stops_first` services (the servo), then the rest in reverse start order.
+    fn shutdown(mut self) -> Outcome {
+        let order: Vec<usize> = {
+            let first = (0..self.children.len()).filter(|&i| self.children[i].spec.stops_first);
+            let rest = (0..self.children.len())
+                .rev()
+                .filter(|&i| !self.children[i].spec.stops_first);
+            first.chain(rest).collect()
+        };
+        let mut clean = true;
+        for i in order {
+            let child = &mut self.children[i];
+            if child.pid().is_none() {
+                continue;
+            }
+            let status = child.stop(STOP_GRACE);
+            let ok = status.is_some_and(|s| s.success());
+            if !ok {
+                eprintln!(
+                    "flowrt up: {} did not stop cleanly ({status:?})",
+                    child.spec.name
+                );
+            }
+            clean &= ok;
+        }
+        Outcome {
+            restarts: self
+                .children
+                .iter()
+                .map(|c| (c.spec.name, c.restarts))
+                .collect(),
+            clean,
+        }
+    }
+}
+
+/// The directory `flowrt` itself lives in (where the service binaries are built next to it).
+pub fn own_dir() -> std::io::Result<PathBuf> {
+    let exe = std::env::current_exe()?;
+    Ok(exe.parent().map(Path::to_path_buf).unwrap_or_default())
+}
