@@ -17,6 +17,8 @@ pub struct Renderer {
     width_px: u32,
     height_px: u32,
     depth: Vec<f32>,
+    /// One row of floor colour, copied into each row of an RGB view to clear it.
+    floor_row: Vec<u8>,
     scene: Scene,
 }
 
@@ -27,6 +29,7 @@ impl Renderer {
             width_px,
             height_px,
             depth: vec![0.0; pixels],
+            floor_row: FLOOR_RGB.repeat(width_px as usize),
             scene: Scene::default(),
         }
     }
@@ -40,8 +43,8 @@ impl Renderer {
         rgb: &mut [u8],
     ) -> Result<(), WorldError> {
         self.check("RGB view", rgb.len(), self.depth.len() * 3)?;
-        for pixel in rgb.chunks_exact_mut(3) {
-            pixel.copy_from_slice(&FLOOR_RGB);
+        for row in rgb.chunks_exact_mut(self.floor_row.len()) {
+            row.copy_from_slice(&self.floor_row);
         }
         self.draw(camera, objects, tool, Rgb(rgb), |face| face.rgb);
         Ok(())

@@ -13,10 +13,31 @@ use super::camera::{Camera, NEAR_M};
 /// Most vertices a polygon may have after near-plane clipping (an n-gon gains at most one).
 const MAX_POLYGON_VERTICES: usize = 24;
 
-/// Where rasterised pixels go: an RGB8 image or a label image. `index` is `y * width + x`.
+/// Where rasterised pixels go: an RGB8 image or a label image, addressed by `y * width + x`.
 pub trait Target {
     type Paint: Copy;
-    fn put(&mut self, index: usize, paint: Self::Paint);
+    /// Paints the run of pixels from `start` whose inverse depth, `w0` stepping by `dwdx` per
+    /// pixel, is nearer than `depth` (the run's depth values), and records the new depth.
+    fn span(&mut self, start: usize, depth: &mut [f32], w0: f32, dwdx: f32, paint: Self::Paint);
+}
+
+/// The depth-tested inner loop shared by the targets: one pixel of `pixels` per depth value.
+#[inline(always)]
+fn depth_tested<P>(
+    pixels: impl Iterator<Item = P>,
+    depth: &mut [f32],
+    w0: f32,
+    dwdx: f32,
+    mut write: impl FnMut(P),
+) {
+    let mut w = w0;
+    for (pixel, d) in pixels.zip(depth) {
+        if w > *d {
+            *d = w;
+            write(pixel);
+        }
+        w += dwdx;
+    }
 }
 
 /// An RGB8 image, three bytes a pixel.
@@ -26,8 +47,11 @@ impl Target for Rgb<'_> {
     type Paint = [u8; 3];
 
     #[inline(always)]
-    fn put(&mut self, index: usize, paint: [u8; 3]) {
-        self.0[3 * index..3 * index + 3].copy_from_slice(&paint);
+    fn span(&mut self, start: usize, depth: &mut [f32], w0: f32, dwdx: f32, paint: [u8; 3]) {
+        let run = &mut self.0[3 * start..3 * (start + depth.len())];
+        depth_tested(run.chunks_exact_mut(3), depth, w0, dwdx, |p| {
+            p.copy_from_slice(&paint)
+        });
     }
 }
 
@@ -38,8 +62,9 @@ impl Target for Labels<'_> {
     type Paint = u8;
 
     #[inline(always)]
-    fn put(&mut self, index: usize, paint: u8) {
-        self.0[index] = paint;
+    fn span(&mut self, start: usize, depth: &mut [f32], w0: f32, dwdx: f32, paint: u8) {
+        let run = &mut self.0[start..start + depth.len()];
+        depth_tested(run.iter_mut(), depth, w0, dwdx, |p| *p = paint);
     }
 }
 
@@ -128,16 +153,11 @@ impl<'a, T: Target> Raster<'a, T> {
             if x_start >= x_end {
                 continue;
             }
-            let row = y as usize * self.width_px;
-            let mut w = p0.z + dwdx * (x_start as f32 + 0.5 - p0.x) + dwdy * (yc - p0.y);
-            for x in x_start as usize..x_end as usize {
-                let i = row + x;
-                if w > self.depth[i] {
-                    self.depth[i] = w;
-                    self.target.put(i, paint);
-                }
-                w += dwdx;
-            }
+            let start = y as usize * self.width_px + x_start as usize;
+            let end = start + (x_end - x_start) as usize;
+            let w0 = p0.z + dwdx * (x_start as f32 + 0.5 - p0.x) + dwdy * (yc - p0.y);
+            self.target
+                .span(start, &mut self.depth[start..end], w0, dwdx, paint);
         }
     }
 }
@@ -223,8 +243,9 @@ mod tests {
         struct Count<'a>(&'a mut [u8]);
         impl Target for Count<'_> {
             type Paint = ();
-            fn put(&mut self, index: usize, _: ()) {
-                self.0[index] += 1;
+            fn span(&mut self, start: usize, depth: &mut [f32], w0: f32, dwdx: f32, _: ()) {
+                let run = &mut self.0[start..start + depth.len()];
+                depth_tested(run.iter_mut(), depth, w0, dwdx, |c| *c += 1);
             }
         }
         let cam = top_down();
