@@ -275,3 +275,25 @@ fn a_tool_jump_across_the_box_pushes_it_instead_of_passing_through() {
         );
     }
 }
+
+#[test]
+fn lowering_the_tool_onto_the_box_does_not_fling_it() {
+    for seed in 0..4 {
+        let mut w = world(1, seed);
+        let start = w.objects()[0];
+        let above = [start.x_m as f64 + 0.01, start.y_m as f64, 0.10];
+        move_tool(
+            &mut w,
+            above,
+            [above[0], above[1], 0.01],
+            PUSH_WIDTH_M,
+            |_| {},
+        );
+        hold_tool(&mut w, [above[0], above[1], 0.01], PUSH_WIDTH_M, 1.0);
+        let b = w.objects()[0];
+        assert!(
+            b.on_table && moved_m(&b, &start) < 0.06,
+            "seed {seed}: {b:?}"
+        );
+    }
+}
