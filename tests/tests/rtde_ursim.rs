@@ -692,29 +692,11 @@ fn oversized_recipes_and_endless_lines_are_refused() {
     let mut reply = [0u8; 8192];
     // 200 x VECTOR6D is 9,600 bytes a package: over the package limit.
     let names = vec!["actual_q"; 200].join(",");
-    let n = {
-        let mut buf = [0u8; 4096];
-        let n = encode(
-            &Message::SetupOutputs {
-                frequency_hz: 500.0,
-                names: &names,
-            },
-            &mut buf,
-        )
-        .expect("encoding a request");
-        s.write_all(&buf[..n]).expect("sending a request");
-        let mut got = 0;
-        // A text message explaining the refusal, then the reply.
-        loop {
-            s.read_exact(&mut reply[..3]).expect("reading a header");
-            let size = u16::from_be_bytes([reply[0], reply[1]]) as usize;
-            s.read_exact(&mut reply[3..size]).expect("reading a body");
-            got += 1;
-            if reply[2] == b'O' || got > 2 {
-                break size;
-            }
-        }
+    let setup = Message::SetupOutputs {
+        frequency_hz: 500.0,
+        names: &names,
     };
+    let n = request(&mut s, &setup, &mut reply);
     assert!(matches!(
         decode(&reply[..n], Sender::Controller),
         Ok(Message::SetupOutputsReply { recipe_id: 0, .. })

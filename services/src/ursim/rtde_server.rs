@@ -223,63 +223,53 @@ fn handle(sim: &Sim, session: &Session, msg: &Message<'_>) {
                     .map(|r| r.map(|(_, t)| t.name()).unwrap_or("NOT_FOUND")),
             );
             let max_hz = sim.version().max_frequency_hz();
-            let valid = !names.is_empty()
-                && resolved.iter().all(Option::is_some)
-                && state.outputs.len() < 255;
-            if !(frequency_hz > 0.0 && frequency_hz <= max_hz) {
-                session.text_message(
-                    sim,
-                    TextLevel::Error,
-                    &format!("output frequency {frequency_hz} Hz is outside (0, {max_hz}]"),
-                );
-                session.reply(
-                    sim,
-                    &Message::SetupOutputsReply {
-                        recipe_id: 0,
-                        types: &types,
-                    },
-                );
-            } else if !valid {
-                session.reply(
-                    sim,
-                    &Message::SetupOutputsReply {
-                        recipe_id: 0,
-                        types: &types,
-                    },
-                );
+            let recipe_id = (state.outputs.len() as u8).wrapping_add(1); // 0 only when refused below
+            let (sources, field_types): (Vec<_>, Vec<_>) =
+                resolved.iter().flatten().copied().unzip();
+            let recipe = Recipe::new(recipe_id, field_types);
+            // Exactly one reply per request: a refusal is recipe id 0, its reason goes to the log.
+            let refusal = if names.is_empty() {
+                Some("no field names".to_string())
+            } else if sources.len() < names.len() {
+                Some("unknown field names (NOT_FOUND)".to_string())
+            } else if !(frequency_hz > 0.0 && frequency_hz <= max_hz) {
+                Some(format!(
+                    "output frequency {frequency_hz} Hz is outside (0, {max_hz}]"
+                ))
+            } else if recipe.package_len() > MAX_PACKAGE_LEN {
+                Some(format!(
+                    "{}-byte data packages, over {MAX_PACKAGE_LEN}",
+                    recipe.package_len()
+                ))
+            } else if state.outputs.len() >= 255 {
+                Some("255 output recipes already".to_string())
             } else {
-                let (sources, field_types) = resolved.into_iter().flatten().unzip();
-                let recipe_id = state.outputs.len() as u8 + 1;
-                let recipe = Recipe::new(recipe_id, field_types);
-                let len = recipe.package_len();
-                if len > MAX_PACKAGE_LEN {
-                    let why = format!(
-                        "output recipe makes {len}-byte packages, over {MAX_PACKAGE_LEN}: split it"
-                    );
-                    session.text_message(sim, TextLevel::Error, &why);
-                    session.reply(
-                        sim,
-                        &Message::SetupOutputsReply {
-                            recipe_id: 0,
-                            types: &types,
-                        },
-                    );
-                    return;
-                }
-                let every_ticks = ((max_hz / frequency_hz).round() as u64).max(1);
-                state.outputs.push(OutputRecipe {
-                    recipe,
-                    sources,
-                    every_ticks,
-                });
+                None
+            };
+            if let Some(why) = refusal {
+                tracing::warn!(session = session.id, why, "output setup refused");
                 session.reply(
                     sim,
                     &Message::SetupOutputsReply {
-                        recipe_id,
+                        recipe_id: 0,
                         types: &types,
                     },
                 );
+                return;
             }
+            let every_ticks = ((max_hz / frequency_hz).round() as u64).max(1);
+            state.outputs.push(OutputRecipe {
+                recipe,
+                sources,
+                every_ticks,
+            });
+            session.reply(
+                sim,
+                &Message::SetupOutputsReply {
+                    recipe_id,
+                    types: &types,
+                },
+            );
         }
         Message::SetupInputs { names } => {
             let names = split_names(names);
