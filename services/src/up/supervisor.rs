@@ -119,7 +119,9 @@ impl Supervisor {
         loop {
             self.children[i].poll_notes();
             if matches!(self.children[i].state, State::Running { .. }) {
-                tracing::info!("{name} ready after {:.1} s", since.elapsed().as_secs_f64());
+                let pid = self.children[i].pid().unwrap_or(0);
+                let secs = since.elapsed().as_secs_f64();
+                eprintln!("flowrt up: {name} ready after {secs:.1} s (pid {pid})");
                 return Ok(());
             }
             if let Some(status) = self.children[i].exited() {
@@ -154,8 +156,10 @@ impl Supervisor {
                 }
                 State::Backoff { at } if now >= at => match child.spawn() {
                     Ok(()) => eprintln!(
-                        "flowrt up: {} restarted (restart {})",
-                        child.spec.name, child.restarts
+                        "flowrt up: {} restarted (restart {}, pid {})",
+                        child.spec.name,
+                        child.restarts,
+                        child.pid().unwrap_or(0)
                     ),
                     Err(e) => {
                         let wait = child.schedule_restart(now);
