@@ -716,3 +716,27 @@ fn oversized_recipes_and_endless_lines_are_refused() {
         RobotMode::Running
     );
 }
+
+#[test]
+fn injected_delay_holds_every_package_back() {
+    let sim = Ursim::start(&[]);
+    let mut client = connect(&sim);
+    poll_until(
+        &mut client,
+        Duration::from_secs(5),
+        "the first package",
+        |_| true,
+    );
+    assert_eq!(sim.control("delay 200 20"), "ok");
+    std::thread::sleep(Duration::from_millis(500));
+    client.poll().expect("the link stays up");
+    let answer = sim.control("state");
+    let controller_time_s: f64 = answer
+        .split_whitespace()
+        .find_map(|w| w.strip_prefix("time_s="))
+        .and_then(|v| v.parse().ok())
+        .unwrap_or_else(|| panic!("no time_s in '{answer}'"));
+    // A package cannot arrive before its 200 ms have passed; the margin covers a late clock tick.
+    let lag_s = controller_time_s - client.sample().timestamp_s;
+    assert!(lag_s >= 0.1, "the newest package is only {lag_s} s old");
+}

@@ -379,6 +379,29 @@ mod tests {
     }
 
     #[test]
+    fn an_emergency_stop_needs_a_release_and_a_power_on() {
+        let mut c = Controller::new(ControllerConfig {
+            start_mode: RobotMode::Running,
+            ..test_config()
+        });
+        c.start_program().unwrap();
+        c.emergency_stop();
+        let s = c.snapshot();
+        assert_eq!(
+            (s.safety_mode, s.robot_mode),
+            (SafetyMode::RobotEmergencyStop, RobotMode::PowerOff)
+        );
+        assert_eq!(s.safety_status_bits, SAFETY_BIT_EMERGENCY_STOPPED);
+        assert_eq!(s.runtime_state, RuntimeState::Stopped);
+        assert_eq!(c.dashboard("power on"), "Failed to execute: power on");
+        assert!(c.release_emergency_stop());
+        assert_eq!(c.dashboard("power on"), "Powering on");
+        assert_eq!(c.dashboard("brake release"), "Brake releasing");
+        assert_eq!(c.dashboard("robotmode"), "Robotmode: RUNNING");
+        assert!(!c.release_emergency_stop(), "nothing left to release");
+    }
+
+    #[test]
     fn gripper_width_follows_its_target_at_the_rate_limit() {
         let mut c = Controller::new(ControllerConfig {
             start_mode: RobotMode::Running,
