@@ -118,6 +118,11 @@ pub struct Predictor {
     pub model: ModelCommon,
     /// The task instruction, encoded once at start-up.
     pub instruction: String,
+    /// What encodes the instruction: "seeded" (a random embedding drawn from the text and `seed`,
+    /// a stand-in for BERT that lets the tiny preset run without a language model), a directory
+    /// holding a BERT (`config.json`, `tokenizer.json`, `model.safetensors`), or a `.safetensors`
+    /// table of precomputed embeddings named by instruction text.
+    pub text_encoder: String,
     /// Binary masks or probabilities.
     pub output: FlowOutput,
     /// Threshold of binary masks.
@@ -133,6 +138,7 @@ impl Section for Predictor {
                 "push the black box to the left red point",
                 true,
             ),
+            text_encoder: r.string("text_encoder", "seeded", true),
             output: r.choice("output", FlowOutput::Binary),
             threshold: r.float("threshold", 0.5, 0.0..=1.0),
         }

@@ -190,6 +190,13 @@ fn model_device_must_be_cpu_or_cuda() {
 }
 
 #[test]
+fn text_encoder_defaults_to_seeded_and_must_not_be_empty() {
+    assert_eq!(load("").unwrap().predictor.text_encoder, "seeded");
+    let e = errors("[predictor]\ntext_encoder = \"\"\n");
+    assert_eq!(e.problems[0].key, "predictor.text_encoder");
+}
+
+#[test]
 fn bus_namespace_must_be_a_plain_name() {
     let e = errors("[bus]\nnamespace = \"a/b\"\n");
     assert_eq!(e.problems[0].key, "bus.namespace");
