@@ -166,7 +166,14 @@ impl FlowPolicy {
     /// The global condition (B, G): per step [agent CLS, hand CLS, proprio features], in time
     /// order, then the flow features. DINOv2 is frozen: no gradient flows into it.
     pub fn encode(&self, obs: &PolicyObs) -> Result<Tensor> {
-        let (b, h_o, c, h, w) = obs.agent.dims5()?;
+        let steps = self.encode_steps(&obs.agent, &obs.hand, &obs.proprio)?;
+        self.condition(&steps, &obs.flow)
+    }
+
+    /// The part of the global condition that does not depend on the flow, (B, h_o·(2·vit.dim +
+    /// proprio_hidden)): an inference service computes it while the flow predictor still runs.
+    pub fn encode_steps(&self, agent: &Tensor, hand: &Tensor, proprio: &Tensor) -> Result<Tensor> {
+        let (b, h_o, c, h, w) = agent.dims5()?;
         if h_o != self.cfg.h_o {
             candle_core::bail!(
                 "policy expects {} observation steps, got {h_o}",
@@ -174,19 +181,22 @@ impl FlowPolicy {
             );
         }
         // Both views through DINOv2 in one batch.
-        let views = Tensor::cat(&[&obs.agent, &obs.hand], 0)?.reshape((2 * b * h_o, c, h, w))?;
+        let views = Tensor::cat(&[agent, hand], 0)?.reshape((2 * b * h_o, c, h, w))?;
         let cls = self
             .dinov2
             .forward(&views)?
             .detach()
             .reshape((2, b, h_o, ()))?;
-        let proprio = self.proprio_norm.normalize(&obs.proprio)?;
+        let proprio = self.proprio_norm.normalize(proprio)?;
         let proprio = self
             .proprio_fc2
             .forward(&mish(&self.proprio_fc1.forward(&proprio)?)?)?;
-        let steps =
-            Tensor::cat(&[cls.get(0)?, cls.get(1)?, proprio], D::Minus1)?.flatten_from(1)?;
-        Tensor::cat(&[&steps, &self.flow_encoder.forward(&obs.flow)?], D::Minus1)
+        Tensor::cat(&[cls.get(0)?, cls.get(1)?, proprio], D::Minus1)?.flatten_from(1)
+    }
+
+    /// The global condition from [`FlowPolicy::encode_steps`] and flow probabilities (B, h_f, h, w).
+    pub fn condition(&self, steps: &Tensor, flow: &Tensor) -> Result<Tensor> {
+        Tensor::cat(&[steps, &self.flow_encoder.forward(flow)?], D::Minus1)
     }
 
     /// Samples an action chunk (B, horizon, action_dim) in raw units from Gaussian noise.
@@ -213,12 +223,23 @@ impl FlowPolicy {
         x_t: &Tensor,
         rng: &mut R,
     ) -> Result<Tensor> {
-        let cond = self.encode(obs)?;
+        self.denoise(&self.encode(obs)?, scheduler, x_t, rng)
+    }
+
+    /// Denoises `x_t` (B, horizon, action_dim) under the global condition `cond` (B, G) into an
+    /// action chunk in raw units.
+    pub fn denoise<R: Rng + ?Sized>(
+        &self,
+        cond: &Tensor,
+        scheduler: &Scheduler,
+        x_t: &Tensor,
+        rng: &mut R,
+    ) -> Result<Tensor> {
         let b = x_t.dim(0)?;
         let mut x = x_t.clone();
         for &t in scheduler.timesteps() {
             let ts = Tensor::full(t as f32, b, x.device())?;
-            let eps = self.model.forward(&x, &ts, &cond)?;
+            let eps = self.model.forward(&x, &ts, cond)?;
             x = scheduler.step(&eps, t, &x, rng)?;
         }
         self.action_norm.unnormalize(&x)
