@@ -1,7 +1,7 @@
 // Allocation-free bridge over Ruckig's fixed-size (std::array) 6-DoF instantiation.
 //
 // The Rust side owns `flowrt_ruckig6_input` / `flowrt_ruckig6_output` (mirrored #[repr(C)] structs in
-// ruckig.rs); each update copies them in place into the persistent InputParameter<6> and out of
+// ruckig6.rs); each update copies them in place into the persistent InputParameter<6> and out of
 // OutputParameter<6>. Built without WITH_CLOUD_CLIENT, so Trajectory<6> uses std::array storage.
 #include <cmath>
 #include <cstdint>
