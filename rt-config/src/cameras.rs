@@ -94,6 +94,10 @@ pub struct World {
     pub scenario: Scenario,
     /// Seed of the layout; the same seed gives the same frames byte for byte.
     pub seed: u64,
+    /// Where the tool is drawn until the first `robot/state` arrives, m (base frame).
+    pub home_tcp_m: [f64; 3],
+    /// The tool's orientation until then: a rotation vector, rad (default: pointing down).
+    pub home_rotation_vector_rad: [f64; 3],
 }
 
 impl Section for World {
@@ -102,6 +106,12 @@ impl Section for World {
             task: r.uint("task", 1, 1..=5) as u32,
             scenario: r.choice("scenario", Scenario::Seen),
             seed: r.uint("seed", 0, 0..=u64::from(u32::MAX)),
+            home_tcp_m: r.floats("home_tcp_m", [0.0, -0.35, 0.30], -2.0..=2.0),
+            home_rotation_vector_rad: r.floats(
+                "home_rotation_vector_rad",
+                [std::f64::consts::PI, 0.0, 0.0],
+                -7.0..=7.0,
+            ),
         }
     }
 }

@@ -277,3 +277,24 @@ fn ursim_start_joints_must_be_within_a_turn() {
     let e = errors("[ursim]\nstart_q_rad = [0, 0, 0, 0, 0, 7]\n");
     assert_eq!(e.problems[0].key, "ursim.start_q_rad");
 }
+
+#[test]
+fn cameras_at_different_rates_name_the_hand_fps() {
+    let e = errors("[cameras.agent]\nfps = 30\n[cameras.hand]\nfps = 15\n");
+    assert_eq!(e.problems[0].key, "cameras.hand.fps");
+    assert!(e.problems[0].message.contains("cameras.agent.fps"));
+}
+
+#[test]
+fn world_home_pose_defaults_to_pointing_down_and_must_be_three_numbers() {
+    let cfg = load("").unwrap();
+    assert_eq!(cfg.world.home_tcp_m, [0.0, -0.35, 0.30]);
+    assert_eq!(
+        cfg.world.home_rotation_vector_rad,
+        [std::f64::consts::PI, 0.0, 0.0]
+    );
+    let e = errors("[world]\nhome_tcp_m = [0.0, -0.4]\n");
+    assert_eq!(e.problems[0].key, "world.home_tcp_m");
+    let e = errors("[world]\nhome_rotation_vector_rad = [9.0, 0.0, 0.0]\n");
+    assert_eq!(e.problems[0].key, "world.home_rotation_vector_rad");
+}

@@ -150,4 +150,11 @@ pub fn check(cfg: &Config, problems: &mut Vec<Problem>) {
             push(problems, &format!("cameras.{name}.device"), "\"\"", msg);
         }
     }
+    let (agent_fps, hand_fps) = (cfg.cameras.agent.fps, cfg.cameras.hand.fps);
+    if agent_fps != hand_fps {
+        let msg = format!(
+            "must equal cameras.agent.fps ({agent_fps}): flowrt-camera paces both views on one timer"
+        );
+        push(problems, "cameras.hand.fps", hand_fps, msg);
+    }
 }
