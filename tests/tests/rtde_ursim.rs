@@ -101,6 +101,15 @@ fn negotiation_picks_the_rate_of_the_controller_generation_and_inputs_are_exclus
         Ok(_) => panic!("a second client must get IN_USE for the servo registers"),
     }
     drop(client);
+    let mut too_fast = ClientConfig::new(e_series.rtde);
+    too_fast.frequency_hz = Some(1000.0);
+    assert!(matches!(
+        Client::connect(too_fast),
+        Err(ConnectError::Setup {
+            source: SetupError::Refused { .. },
+            ..
+        })
+    ));
 
     let cb3 = Ursim::start(&["--model", "ur5"]);
     let client = connect(&cb3);

@@ -49,6 +49,10 @@ pub enum SetupError {
         got: FieldType,
     },
     #[error(
+        "the controller refused the RTDE recipe of {fields} fields (recipe id 0): keep the frequency within the controller's (500 Hz e-Series, 125 Hz CB3) and the package under the size limit"
+    )]
+    Refused { fields: usize },
+    #[error(
         "RTDE setup of {fields} fields makes a {len}-byte data package, over the limit: split the recipe"
     )]
     TooLarge { fields: usize, len: usize },
@@ -95,6 +99,11 @@ impl Recipe {
                 }),
             })
             .collect::<Result<Vec<_>, _>>()?;
+        if id == 0 {
+            return Err(SetupError::Refused {
+                fields: names.len(),
+            });
+        }
         let recipe = Recipe::new(id, types);
         if recipe.package_len() > MAX_PACKAGE_LEN {
             return Err(SetupError::TooLarge {
@@ -209,6 +218,10 @@ mod tests {
                 asked: 3,
                 answered: 2
             })
+        );
+        assert_eq!(
+            Recipe::from_reply(0, &names, "DOUBLE,VECTOR6D,INT32"),
+            Err(SetupError::Refused { fields: 3 })
         );
         let r = Recipe::from_reply(4, &names, "DOUBLE,VECTOR6D,INT32").unwrap();
         assert_eq!(r.package_len(), 3 + 1 + 8 + 48 + 4);
