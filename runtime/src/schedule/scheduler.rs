@@ -60,6 +60,9 @@ struct Outstanding {
 }
 
 /// The chunk cadence of DESIGN.md over plain values; allocates only in [`Scheduler::new`].
+///
+/// Every chunk that runs contributes exactly h_e actions (fewer only if its end comes first); an
+/// accepted chunk that has not started yet is replaced by a newer one.
 pub struct Scheduler {
     cfg: ScheduleConfig,
     history: StateHistory,

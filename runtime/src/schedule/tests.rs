@@ -84,9 +84,14 @@ impl Sim {
         out
     }
 
-    /// Runs `ticks`, a producer answering each request `latency_ns` later with a chunk observed
-    /// at the request; `silent_after` chunks it stops answering.
-    fn run_with_producer(&mut self, ticks: usize, latency_ns: u64, silent_after: u64) {
+    /// Runs `ticks`, a producer answering each request `latency_ns(chunk id)` later with a chunk
+    /// observed at the request; `silent_after` chunks it stops answering.
+    fn run_with_producer(
+        &mut self,
+        ticks: usize,
+        latency_ns: impl Fn(u64) -> u64,
+        silent_after: u64,
+    ) {
         let mut in_flight: Vec<(u64, ActionChunk)> = Vec::new();
         let mut next_id = 1;
         for _ in 0..ticks {
@@ -100,7 +105,7 @@ impl Sim {
             {
                 let mut c = chunk(next_id, req.request_ns, STEP);
                 c.timing.request_seq = req.seq;
-                in_flight.push((req.request_ns + latency_ns, c));
+                in_flight.push((req.request_ns + latency_ns(next_id), c));
                 next_id += 1;
             }
         }
@@ -135,7 +140,7 @@ fn count(kinds: &[EventKind], kind: EventKind) -> usize {
 #[test]
 fn pipelined_executes_exactly_h_e_actions_per_chunk() {
     let mut sim = Sim::new(cfg(Mode::Pipelined));
-    sim.run_with_producer(5_000, 150 * MS, u64::MAX);
+    sim.run_with_producer(5_000, |_| 150 * MS, u64::MAX);
     let executed = sim.executed();
     assert!(executed.len() >= 20, "only {} chunks ran", executed.len());
     let last = *executed.keys().last().unwrap();
@@ -173,6 +178,44 @@ fn pipelined_executes_exactly_h_e_actions_per_chunk() {
 }
 
 #[test]
+fn one_slow_inference_is_late_once_then_requests_come_earlier() {
+    let mut sim = Sim::new(cfg(Mode::Pipelined));
+    // Chunk 6 takes 400 ms instead of 150: its predecessor's window runs out first.
+    sim.run_with_producer(
+        4_000,
+        |id| if id == 6 { 400 * MS } else { 150 * MS },
+        u64::MAX,
+    );
+    let kinds = sim.kinds();
+    assert_eq!(count(&kinds, EventKind::Late), 1);
+    assert_eq!(count(&kinds, EventKind::Starved), 0);
+    // The late successor still ran h_e actions; Late ran the predecessor's beyond its window.
+    let executed = sim.executed();
+    assert_eq!(executed[&6].len(), 4, "{:?}", executed[&6]);
+    assert!(executed[&5].len() > 4, "{:?}", executed[&5]);
+    // The estimate jumped to the slow latency: the next request goes out at once, 400 ms ahead
+    // of need (not 180 ms as before); later leads decay towards 180 ms.
+    let accepted_6 = sim
+        .events
+        .iter()
+        .find(|e| e.kind == EventKind::Accepted.code() && e.chunk_id == 6)
+        .unwrap()
+        .t_ns;
+    let leads: Vec<u64> = sim
+        .requests
+        .iter()
+        .filter(|r| r.request_ns > accepted_6)
+        .map(|r| r.needed_by_ns - r.request_ns)
+        .collect();
+    assert!(leads[0] >= 390 * MS, "{leads:?}");
+    assert!(
+        leads.windows(2).all(|w| w[1] <= w[0] + PERIOD_NS),
+        "{leads:?}"
+    );
+    assert!(*leads.last().unwrap() >= 180 * MS - PERIOD_NS, "{leads:?}");
+}
+
+#[test]
 fn pipelined_skips_actions_due_before_now_plus_exec_latency() {
     for (latency_ms, age_ms, first) in [(20, 250, 2), (60, 250, 3), (20, 50, 0)] {
         let mut c = cfg(Mode::Pipelined);
@@ -201,7 +244,7 @@ fn pipelined_skips_actions_due_before_now_plus_exec_latency() {
 #[test]
 fn sync_executes_h_e_then_stops_while_waiting() {
     let mut sim = Sim::new(cfg(Mode::Sync));
-    sim.run_with_producer(5_000, 150 * MS, u64::MAX);
+    sim.run_with_producer(5_000, |_| 150 * MS, u64::MAX);
     let executed = sim.executed();
     assert!(executed.len() >= 15, "only {} chunks ran", executed.len());
     let last = *executed.keys().last().unwrap();
@@ -235,7 +278,7 @@ fn sync_executes_h_e_then_stops_while_waiting() {
 #[test]
 fn late_then_starved_then_resumed_without_a_jump() {
     let mut sim = Sim::new(cfg(Mode::Pipelined));
-    sim.run_with_producer(1_500, 150 * MS, 1);
+    sim.run_with_producer(1_500, |_| 150 * MS, 1);
     let kinds = sim.kinds();
     assert_eq!(
         kinds
