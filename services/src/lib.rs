@@ -1,4 +1,5 @@
 //! Library code of flowrt's services, shared by their binaries and the integration tests.
 
+pub mod camera;
 pub mod ursim;
 pub mod up;

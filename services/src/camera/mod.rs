@@ -1,0 +1,30 @@
+//! flowrt-camera: the agent and hand views at a fixed rate, published zero-copy on
+//! `frames/agent` and `frames/hand` (and, for the synthetic world, its ground-truth labels on
+//! `world/masks`).
+//!
+//! One process serves both cameras so that both views are paced by one absolute timer and
+//! stamped on one clock (`CLOCK_MONOTONIC`). Each camera has its own backend from
+//! `[cameras.<name>] backend`:
+//!
+//! - `synthetic`: the tabletop of `[world]` (flowrt-world), driven by the newest `robot/state`
+//!   and rendered straight into the loaned sample ([`synthetic`]);
+//! - `v4l2`: a UVC device, YUYV or MJPEG converted to RGB8 on the way from the driver's mmap
+//!   buffer into the loan ([`v4l2`], [`convert`]);
+//! - `replay`: a recorded episode at its original timing ([`replay`] documents the format).
+//!
+//! A device that delivers nothing for `stall_ms` is reported (log and health status) and reopened.
+//! Counters of frames, empty ticks, dropped frames, stalls and missed timer periods are in the
+//! health status line and in the summary the binary prints when stopped ([`stats`]).
+
+pub mod convert;
+pub mod drive;
+pub mod error;
+pub mod replay;
+pub mod service;
+pub mod source;
+pub mod stall;
+pub mod stats;
+pub mod synthetic;
+pub mod v4l2;
+
+pub use error::CameraError;
