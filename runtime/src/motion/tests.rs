@@ -214,6 +214,27 @@ fn spinning_through_several_turns_reanchors_without_velocity_steps() {
 }
 
 #[test]
+fn reset_forgets_motion_and_holds_the_given_pose() {
+    let mut interp = CartesianInterpolator::new(&limits(), PERIOD_NS, start()).unwrap();
+    let mut goal = start();
+    goal.position_m.x += 0.3;
+    interp.track(&target(goal, 0), 0);
+    for _ in 0..300 {
+        interp.update();
+    }
+    assert!(interp.twist().linear_m_s.length() > 0.1);
+    let measured = TcpPose::from_ur([0.35, 0.05, 0.25, 0.2, 2.9, 0.1]);
+    interp.reset(measured);
+    for _ in 0..10 {
+        let step = interp.update();
+        assert_eq!(step.result, RuckigResult::Finished);
+        assert!((step.pose.position_m - measured.position_m).length() < 1e-12);
+        assert!(angle(step.pose.orientation, measured.orientation) < 1e-12);
+        assert_eq!(step.twist, TcpTwist::default());
+    }
+}
+
+#[test]
 fn invalid_limits_are_named() {
     let mut lim = limits();
     lim.max_jerk_m_s3 = f64::NAN;
