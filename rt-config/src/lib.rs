@@ -35,7 +35,7 @@ pub use error::{ConfigErrors, Problem};
 pub use models::{FlowOutput, FlowTimeout, ModelCommon, Policy, Predictor, Preset, Trigger};
 pub use reader::{Choice, Reader, Section};
 pub use robot::{ActionFrame, Gripper, Model, Robot, RobotKind, Rotation};
-pub use rt::{Bus, Recorder, Rt, RtService};
+pub use rt::{Bus, Compression, Recorder, Rt, RtService};
 pub use servo::{Clock, Limits, Servo};
 pub use ursim::Ursim;
 pub use validate::MAX_ACTIONS;

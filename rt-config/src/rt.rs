@@ -82,6 +82,33 @@ pub struct Recorder {
     pub directory: String,
     /// Whether `flowrt up` starts the recorder.
     pub enabled: bool,
+    /// Record every Nth camera frame (1: all; raw 640x480 views at 30 Hz are 55 MB/s).
+    pub frame_every: u32,
+    /// Chunk compression of the MCAP file.
+    pub compression: Compression,
+    /// Uncompressed size of an MCAP chunk, KiB: a crash loses at most the chunk being written.
+    pub chunk_kib: u32,
+    /// Start a new episode file after this long, s (0: one episode per recorder run).
+    pub episode_s: f64,
+}
+
+/// MCAP chunk compression.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Compression {
+    /// lz4: fast, what a live recorder wants.
+    Lz4,
+    /// zstd: smaller, slower.
+    Zstd,
+    /// None.
+    None,
+}
+impl crate::Choice for Compression {
+    const CHOICES: &'static [(&'static str, Self)] = &[
+        ("lz4", Compression::Lz4),
+        ("zstd", Compression::Zstd),
+        ("none", Compression::None),
+    ];
 }
 
 impl Section for Recorder {
@@ -89,6 +116,10 @@ impl Section for Recorder {
         Self {
             directory: r.string("directory", "recordings", true),
             enabled: r.boolean("enabled", true),
+            frame_every: r.uint("frame_every", 3, 1..=1000) as u32,
+            compression: r.choice("compression", Compression::Lz4),
+            chunk_kib: r.uint("chunk_kib", 4096, 16..=1 << 20) as u32,
+            episode_s: r.float("episode_s", 0.0, 0.0..=86_400.0),
         }
     }
 }
@@ -114,5 +145,26 @@ impl Section for Bus {
             );
         }
         Self { namespace }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use crate::{Config, rt::Compression};
+
+    #[test]
+    fn recorder_keys_have_defaults_and_ranges() {
+        let cfg = Config::default();
+        assert_eq!(
+            (cfg.recorder.frame_every, cfg.recorder.compression),
+            (3, Compression::Lz4)
+        );
+        let e = Config::from_toml_str(
+            "[recorder]\nframe_every = 0\ncompression = \"gzip\"\n",
+            "t.toml",
+        )
+        .unwrap_err();
+        let keys: Vec<&str> = e.problems.iter().map(|p| p.key.as_str()).collect();
+        assert_eq!(keys, ["recorder.frame_every", "recorder.compression"]);
     }
 }

@@ -9,6 +9,7 @@ use std::sync::atomic::AtomicBool;
 use std::time::Duration;
 
 use clap::{Parser, Subcommand};
+use flowrt_services::recorder::Recording;
 use flowrt_services::up::{Plan, Supervisor, SupervisorOptions, own_dir};
 use rt_config::Config;
 
@@ -27,6 +28,11 @@ enum Command {
         #[command(subcommand)]
         action: ConfigAction,
     },
+    /// Inspect recorded episodes (MCAP files of flowrt-recorder).
+    Episode {
+        #[command(subcommand)]
+        action: EpisodeAction,
+    },
     /// Run the deployment (the embedded default without --config).
     Up {
         /// The deployment file; the embedded default when absent.
@@ -35,6 +41,31 @@ enum Command {
         /// Stop after this many seconds (default: until Ctrl-C).
         #[arg(long)]
         seconds: Option<f64>,
+    },
+}
+
+#[derive(Debug, Subcommand)]
+enum EpisodeAction {
+    /// The episode's summary and per-topic message counts.
+    Info {
+        /// The recording.
+        file: PathBuf,
+    },
+    /// Action jerkiness (Eq. 14), chunk cadence and late/starved/rejected counts.
+    Metrics {
+        /// The recording.
+        file: PathBuf,
+        /// Actions each chunk should contribute (default: the recording's h_e, else 4).
+        #[arg(long)]
+        h_e: Option<usize>,
+    },
+    /// Rewrite a recording whose recorder died (no index) into a complete file.
+    Recover {
+        /// The damaged recording.
+        file: PathBuf,
+        /// Where to write the recovered one.
+        #[arg(long)]
+        out: PathBuf,
     },
 }
 
@@ -62,6 +93,13 @@ fn main() -> ExitCode {
         Command::Config {
             action: ConfigAction::Show { config },
         } => with_config(config.as_deref(), |cfg| print!("{}", cfg.to_toml())),
+        Command::Episode { action } => match episode(action) {
+            Ok(()) => ExitCode::SUCCESS,
+            Err(e) => {
+                eprintln!("flowrt episode: {e:#}");
+                ExitCode::FAILURE
+            }
+        },
         Command::Up { config, seconds } => {
             init_logging();
             match Config::load(config.as_deref())
@@ -85,6 +123,78 @@ fn init_logging() {
         )
         .with_writer(std::io::stderr)
         .init();
+}
+
+fn episode(action: EpisodeAction) -> anyhow::Result<()> {
+    match action {
+        EpisodeAction::Info { file } => {
+            let info = Recording::open(&file)?.info()?;
+            println!("{}", file.display());
+            if info.complete {
+                for (k, v) in &info.summary {
+                    println!("  {k}: {v}");
+                }
+            } else {
+                println!(
+                    "  incomplete: the recorder stopped before writing its index and summary; \
+                     `flowrt episode recover {} --out FIXED.mcap` rewrites it (or `mcap recover`)",
+                    file.display()
+                );
+            }
+            let (first, last) = info.span_unix_ns;
+            println!("  span_s: {:.3}", last.saturating_sub(first) as f64 / 1e9);
+            for (topic, n) in &info.messages {
+                println!("  {topic}: {n} messages");
+            }
+        }
+        EpisodeAction::Metrics { file, h_e } => {
+            let rec = Recording::open(&file)?;
+            let h_e = h_e
+                .or_else(|| {
+                    rec.info()
+                        .ok()
+                        .and_then(|i| i.summary.get("h_e").and_then(|v| v.parse().ok()))
+                })
+                .unwrap_or(4);
+            let m = flowrt_services::recorder::metrics(&rec, h_e)?;
+            match m.jerkiness {
+                Some(j) => println!(
+                    "jerkiness: {j:.6e} over {} executed actions",
+                    m.executed_actions
+                ),
+                None => println!(
+                    "jerkiness: n/a ({} executed actions, 3 needed)",
+                    m.executed_actions
+                ),
+            }
+            let (lo, hi) = m.actions_per_chunk_min_max;
+            println!(
+                "cadence: {} chunks executed, {} with exactly h_e = {h_e} actions (min {lo}, max {hi}); accepted every {:.1} ms (p50), max gap {:.1} ms",
+                m.chunks_executed,
+                m.chunks_with_h_e,
+                m.accept_interval_ms_p50_max.0,
+                m.accept_interval_ms_p50_max.1
+            );
+            let count = |k: &str| m.events.get(k).copied().unwrap_or(0);
+            println!(
+                "events: accepted {}, rejected {}, late {}, starved {}, resumed {}, faults {}",
+                count("Accepted"),
+                count("Rejected"),
+                count("Late"),
+                count("Starved"),
+                count("Resumed"),
+                count("Fault")
+            );
+            for (reason, n) in &m.rejections {
+                println!("  rejected {reason}: {n}");
+            }
+        }
+        EpisodeAction::Recover { file, out } => {
+            let n = Recording::open(&file)?.recover(&out)?;
+            println!("recovered {n} messages into {}", out.display());
+        }
+    }
+    Ok(())
 }
 
 fn check(files: &[PathBuf]) -> ExitCode {

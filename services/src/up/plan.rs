@@ -47,6 +47,9 @@ fn needed(cfg: &Config) -> Vec<ServiceSpec> {
     if cfg.robot.kind == RobotKind::Sim {
         services.push(spec("ursim", "flowrt-ursim", 10, false));
     }
+    if cfg.recorder.enabled {
+        services.push(spec("recorder", "flowrt-recorder", 10, false));
+    }
     services
 }
 

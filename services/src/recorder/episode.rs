@@ -1,0 +1,289 @@
+//! One episode as one MCAP file: schemas and channels up front, messages in compressed chunks,
+//! the episode summary as a metadata record at the end.
+//!
+//! Chunks are written as they fill, so a recorder that dies mid-episode leaves a file readable up
+//! to its last complete chunk (`flowrt episode recover` rewrites such a file with an index).
+
+use std::collections::BTreeMap;
+use std::fs::File;
+use std::io::BufWriter;
+use std::path::{Path, PathBuf};
+
+use mcap::records::MessageHeader;
+use serde::Serialize;
+
+use super::image::{self, RawImage};
+use super::json;
+
+/// The metadata record holding the episode summary.
+pub const SUMMARY_METADATA: &str = "flowrt.episode";
+
+/// Recording failed; the recorder reports it and keeps draining its subscriptions.
+#[derive(Debug, thiserror::Error)]
+pub enum RecordError {
+    /// The file could not be created.
+    #[error("cannot create {path}: {source}; check that recorder.directory exists and is writable")]
+    Create {
+        /// The episode file.
+        path: PathBuf,
+        /// The OS error.
+        source: std::io::Error,
+    },
+    /// Writing failed (a full disk, typically).
+    #[error("cannot write {path}: {source}; is the disk full? (df -h {dir})")]
+    Write {
+        /// The episode file.
+        path: PathBuf,
+        /// The directory, for the hint.
+        dir: String,
+        /// mcap's error.
+        source: mcap::McapError,
+    },
+}
+
+/// The channels of an episode.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash)]
+pub enum Channel {
+    /// `/frames/agent` (foxglove.RawImage, rgb8).
+    FramesAgent,
+    /// `/frames/hand` (foxglove.RawImage, rgb8).
+    FramesHand,
+    /// `/world/masks` (foxglove.RawImage, mono8 labels).
+    WorldMasks,
+    /// `/flow` (foxglove.RawImage, mono8, the h_f masks stacked vertically).
+    Flow,
+    /// `/actions` (JSON flowrt.ActionChunk).
+    Actions,
+    /// `/robot/state` (JSON flowrt.RobotState).
+    RobotState,
+    /// `/servo/events` (JSON flowrt.ServoEvent).
+    ServoEvents,
+    /// `/infer/request` (JSON flowrt.InferRequest).
+    InferRequest,
+}
+
+impl Channel {
+    /// Every channel.
+    pub const ALL: [Channel; 8] = [
+        Channel::FramesAgent,
+        Channel::FramesHand,
+        Channel::WorldMasks,
+        Channel::Flow,
+        Channel::Actions,
+        Channel::RobotState,
+        Channel::ServoEvents,
+        Channel::InferRequest,
+    ];
+
+    /// The MCAP topic.
+    pub const fn topic(self) -> &'static str {
+        match self {
+            Channel::FramesAgent => "/frames/agent",
+            Channel::FramesHand => "/frames/hand",
+            Channel::WorldMasks => "/world/masks",
+            Channel::Flow => "/flow",
+            Channel::Actions => "/actions",
+            Channel::RobotState => "/robot/state",
+            Channel::ServoEvents => "/servo/events",
+            Channel::InferRequest => "/infer/request",
+        }
+    }
+
+    /// The JSON schema name, for JSON channels.
+    const fn json_schema(self) -> Option<&'static str> {
+        match self {
+            Channel::Actions => Some("flowrt.ActionChunk"),
+            Channel::RobotState => Some("flowrt.RobotState"),
+            Channel::ServoEvents => Some("flowrt.ServoEvent"),
+            Channel::InferRequest => Some("flowrt.InferRequest"),
+            _ => None,
+        }
+    }
+}
+
+/// Maps CLOCK_MONOTONIC to Unix time, so MCAP timestamps read as wall-clock time in Foxglove
+/// while every message keeps its monotonic fields.
+#[derive(Debug, Clone, Copy)]
+pub struct UnixClock {
+    offset_ns: i128,
+}
+
+impl UnixClock {
+    /// Samples both clocks now.
+    pub fn now() -> Self {
+        let unix = std::time::SystemTime::now()
+            .duration_since(std::time::UNIX_EPOCH)
+            .map_or(0, |d| d.as_nanos() as i128);
+        Self {
+            offset_ns: unix - i128::from(flowrt_runtime::time::now_ns()),
+        }
+    }
+
+    /// A monotonic time as Unix ns.
+    pub fn unix_ns(&self, monotonic_ns: u64) -> u64 {
+        (i128::from(monotonic_ns) + self.offset_ns).max(0) as u64
+    }
+}
+
+/// An episode being written.
+pub struct EpisodeWriter {
+    writer: mcap::Writer<BufWriter<File>>,
+    path: PathBuf,
+    ids: BTreeMap<Channel, u16>,
+    sequence: u32,
+    counts: BTreeMap<Channel, u64>,
+    clock: UnixClock,
+    buf: Vec<u8>,
+}
+
+impl EpisodeWriter {
+    /// Creates `path` with every channel declared.
+    pub fn create(
+        path: &Path,
+        compression: rt_config::Compression,
+        chunk_kib: u32,
+    ) -> Result<Self, RecordError> {
+        let create = |source| RecordError::Create {
+            path: path.to_owned(),
+            source,
+        };
+        let file = File::create(path).map_err(create)?;
+        let compression = match compression {
+            rt_config::Compression::Lz4 => Some(mcap::Compression::Lz4),
+            rt_config::Compression::Zstd => Some(mcap::Compression::Zstd),
+            rt_config::Compression::None => None,
+        };
+        let write_err = |source| RecordError::Write {
+            path: path.to_owned(),
+            dir: dir_of(path),
+            source,
+        };
+        let mut writer = mcap::WriteOptions::new()
+            .compression(compression)
+            .chunk_size(Some(u64::from(chunk_kib) * 1024))
+            .profile("")
+            .library(concat!("flowrt ", env!("CARGO_PKG_VERSION")))
+            .create(BufWriter::new(file))
+            .map_err(write_err)?;
+        let (img_name, img_encoding, img_data) = image::schema();
+        let image_schema = writer
+            .add_schema(&img_name, &img_encoding, &img_data)
+            .map_err(write_err)?;
+        let mut json_ids = BTreeMap::new();
+        for (name, text) in json::schemas() {
+            json_ids.insert(
+                name,
+                writer
+                    .add_schema(name, "jsonschema", text.as_bytes())
+                    .map_err(write_err)?,
+            );
+        }
+        let mut ids = BTreeMap::new();
+        for channel in Channel::ALL {
+            let (schema, encoding) = match channel.json_schema() {
+                Some(name) => (json_ids[name], "json"),
+                None => (image_schema, "protobuf"),
+            };
+            let id = writer
+                .add_channel(schema, channel.topic(), encoding, &BTreeMap::new())
+                .map_err(write_err)?;
+            ids.insert(channel, id);
+        }
+        Ok(Self {
+            writer,
+            path: path.to_owned(),
+            ids,
+            sequence: 0,
+            counts: BTreeMap::new(),
+            clock: UnixClock::now(),
+            buf: Vec::new(),
+        })
+    }
+
+    /// The file being written.
+    pub fn path(&self) -> &Path {
+        &self.path
+    }
+
+    /// Messages written per channel.
+    pub fn counts(&self) -> &BTreeMap<Channel, u64> {
+        &self.counts
+    }
+
+    fn write_buf(
+        &mut self,
+        channel: Channel,
+        log_ns: u64,
+        publish_ns: u64,
+    ) -> Result<(), RecordError> {
+        self.sequence = self.sequence.wrapping_add(1);
+        let header = MessageHeader {
+            channel_id: self.ids[&channel],
+            sequence: self.sequence,
+            log_time: self.clock.unix_ns(log_ns),
+            publish_time: self.clock.unix_ns(publish_ns),
+        };
+        self.writer
+            .write_to_known_channel(&header, &self.buf)
+            .map_err(|source| RecordError::Write {
+                path: self.path.clone(),
+                dir: dir_of(&self.path),
+                source,
+            })?;
+        *self.counts.entry(channel).or_default() += 1;
+        Ok(())
+    }
+
+    /// Writes an image channel; `stamp_ns` is its capture (or observation) time.
+    pub fn write_image(
+        &mut self,
+        channel: Channel,
+        image: RawImage<'_>,
+        log_ns: u64,
+        stamp_ns: u64,
+    ) -> Result<(), RecordError> {
+        RawImage {
+            stamp_unix_ns: self.clock.unix_ns(stamp_ns),
+            ..image
+        }
+        .encode_into(&mut self.buf);
+        self.write_buf(channel, log_ns, stamp_ns)
+    }
+
+    /// Writes a JSON channel.
+    pub fn write_json<T: Serialize>(
+        &mut self,
+        channel: Channel,
+        value: &T,
+        log_ns: u64,
+        publish_ns: u64,
+    ) -> Result<(), RecordError> {
+        self.buf.clear();
+        // Serialising plain structs of numbers into a Vec cannot fail.
+        let _ = serde_json::to_writer(&mut self.buf, value);
+        self.write_buf(channel, log_ns, publish_ns)
+    }
+
+    /// Writes the summary and the index, and closes the file.
+    pub fn finish(mut self, summary: &BTreeMap<String, String>) -> Result<PathBuf, RecordError> {
+        let write_err = |path: &Path, source| RecordError::Write {
+            path: path.to_owned(),
+            dir: dir_of(path),
+            source,
+        };
+        let metadata = mcap::records::Metadata {
+            name: SUMMARY_METADATA.to_owned(),
+            metadata: summary.clone(),
+        };
+        self.writer
+            .write_metadata(&metadata)
+            .map_err(|e| write_err(&self.path, e))?;
+        self.writer.finish().map_err(|e| write_err(&self.path, e))?;
+        Ok(self.path)
+    }
+}
+
+fn dir_of(path: &Path) -> String {
+    path.parent()
+        .map_or_else(|| ".".to_owned(), |p| p.display().to_string())
+}
