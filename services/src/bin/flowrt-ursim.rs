@@ -7,6 +7,7 @@
 
 use anyhow::{Context, Result, bail};
 use clap::Parser;
+use flowrt_runtime::health::Health;
 use flowrt_runtime::kinematics::{Pose, UrModel};
 use flowrt_runtime::rtde::ControllerVersion;
 use flowrt_runtime::rtde::modes::{RobotMode, SafetyMode};
@@ -17,6 +18,8 @@ use flowrt_services::ursim::sim::{self, Ports};
 use std::io::Write;
 use std::net::IpAddr;
 use std::path::PathBuf;
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Duration;
 
 #[derive(Parser, Debug)]
@@ -221,7 +224,7 @@ fn main() -> Result<()> {
         frozen: cli.freeze,
         refuse: cli.refuse_connections,
     };
-    let (_sim, running) = sim::start(host, &ports, cfg, faults)?;
+    let (sim, running) = sim::start(host, &ports, cfg, faults)?;
     let script: Vec<String> = running.script.iter().map(ToString::to_string).collect();
     let mut ready = format!(
         "flowrt-ursim ready rtde={} dashboard={} script={}",
@@ -237,17 +240,39 @@ fn main() -> Result<()> {
     writeln!(out, "{ready}")?;
     out.flush()?;
     drop(out);
-    // Under systemd or `flowrt up`: report ready, then run until SIGTERM/SIGINT.
-    let stop = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
+    // Ready for `flowrt up` / systemd; the watchdog is petted only while the clock advances, so a
+    // stuck controller clock gets the simulator restarted.
+    let stop = Arc::new(AtomicBool::new(false));
     for signal in [signal_hook::consts::SIGINT, signal_hook::consts::SIGTERM] {
-        signal_hook::flag::register(signal, std::sync::Arc::clone(&stop))?;
+        signal_hook::flag::register(signal, Arc::clone(&stop))
+            .context("installing the signal handlers")?;
     }
-    let mut health = flowrt_runtime::health::Health::from_env();
+    let mut health = Health::from_env();
     health.ready();
-    while !stop.load(std::sync::atomic::Ordering::Relaxed) {
-        health.watchdog();
-        std::thread::sleep(Duration::from_millis(50));
+    let every = health
+        .watchdog_period()
+        .map_or(Duration::from_secs(1), |p| {
+            (p / 4).min(Duration::from_secs(1))
+        });
+    let mut last_time_s = -1.0;
+    while !stop.load(Ordering::Relaxed) {
+        std::thread::sleep(every);
+        let snap = sim.controller().snapshot();
+        if snap.time_s > last_time_s {
+            health.watchdog();
+            last_time_s = snap.time_s;
+        }
+        health.status(&format!(
+            "t={:.1}s robot={} safety={} program={} clients={} garbage={}",
+            snap.time_s,
+            snap.robot_mode.word(),
+            snap.safety_mode.word(),
+            snap.runtime_state.word(),
+            sim.session_count(),
+            sim.counters.garbage.load(Ordering::Relaxed),
+        ));
     }
+    // The other threads only serve sockets and the clock: nothing to flush, so leave at once.
     health.stopping();
     tracing::info!("flowrt-ursim stopping");
     Ok(())

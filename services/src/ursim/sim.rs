@@ -99,6 +99,11 @@ impl Sim {
         lock(&self.sessions).push(s);
     }
 
+    /// RTDE clients connected now.
+    pub fn session_count(&self) -> usize {
+        lock(&self.sessions).len()
+    }
+
     /// Forgets a session and frees the inputs it held.
     pub fn remove_session(&self, id: u64) {
         lock(&self.sessions).retain(|s| s.id != id);
