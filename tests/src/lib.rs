@@ -1,5 +1,6 @@
 //! Helpers for the integration tests that start flowrt's real binaries.
 
+pub mod camera;
 pub mod ursim;
 
 use std::net::TcpListener;

@@ -2,7 +2,7 @@
 //!
 //! `flowrt-camera [--config flowrt.toml]`: prints `flowrt-camera ready` once both cameras and
 //! their topics are open, and `flowrt-camera summary key=value ...` (frames, empty ticks,
-//! dropped frames and stalls per camera, masks, missed periods) when SIGTERM or SIGINT stops it.
+//! dropped frames and stalls per camera, masks, late and dropped ticks) when SIGTERM or SIGINT stops it.
 
 use std::path::PathBuf;
 

@@ -12,8 +12,11 @@
 //!   buffer into the loan ([`v4l2`], [`convert`]);
 //! - `replay`: a recorded episode at its original timing ([`replay`] documents the format).
 //!
-//! A device that delivers nothing for `stall_ms` is reported (log and health status) and reopened.
-//! Counters of frames, empty ticks, dropped frames, stalls and missed timer periods are in the
+//! A wake-up later than a period still serves the deadlines it missed (up to
+//! three, oldest first, each frame stamped with its own deadline), so a rendered or replayed
+//! stream keeps its rate through scheduling hiccups; later ones are dropped and counted. A device
+//! that delivers nothing for `stall_ms` is reported (log and health status) and reopened.
+//! Counters of frames, empty ticks, dropped frames, stalls, late and dropped ticks are in the
 //! health status line and in the summary the binary prints when stopped ([`stats`]).
 
 pub mod convert;

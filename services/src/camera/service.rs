@@ -21,6 +21,10 @@ use super::stats::{Stats, ViewStats};
 use super::synthetic::SyntheticWorld;
 use super::v4l2::V4l2Camera;
 
+/// Deadlines a late wake-up still serves, oldest first, as a driver's buffer ring would hold
+/// them; a wake-up later than that drops the older ones.
+const MAX_LATE_TICKS: u64 = 3;
+
 /// One camera: its source, its topic and its counters.
 struct View {
     id: CameraId,
@@ -127,7 +131,7 @@ impl View {
             }
             Grab::Pending => {
                 self.stats.empty += 1;
-                if self.source.can_stall() && self.stall.idle(now) == StallState::Stalled {
+                if self.source.is_device() && self.stall.idle(now) == StallState::Stalled {
                     self.stats.stalls += 1;
                     tracing::warn!(
                         camera = self.name,
@@ -142,6 +146,25 @@ impl View {
             }
             Grab::Ended => Ok(None),
         }
+    }
+}
+
+/// The agent view's object labels, rendered by the world that rendered the frame.
+struct Masks {
+    world: Rc<RefCell<SyntheticWorld>>,
+    publisher: SlicePublisher<FrameHeader>,
+    width: u32,
+    height: u32,
+}
+
+impl Masks {
+    fn publish(&self, capture_ns: u64) -> Result<(), CameraError> {
+        let (w, h) = (self.width, self.height);
+        let mut loan = self.publisher.loan(w as usize * h as usize)?;
+        self.world.borrow_mut().render_labels(loan.payload_mut())?;
+        *loan.header_mut() = header(CameraId::Agent, PixelFormat::Label8, w, h, capture_ns);
+        loan.send()?;
+        Ok(())
     }
 }
 
@@ -194,26 +217,32 @@ pub fn run(cfg: &rt_config::Config) -> Result<Stats, CameraError> {
     };
     // The labels belong to the agent view: published only when the world renders it.
     let masks = match (&world, cams.agent.backend == Backend::Synthetic) {
-        (Some(world), true) => Some((
-            Rc::clone(world),
-            bus.slice_publisher::<FrameHeader>(topic::WORLD_MASKS)
+        (Some(world), true) => Some(Masks {
+            world: Rc::clone(world),
+            publisher: bus
+                .slice_publisher::<FrameHeader>(topic::WORLD_MASKS)
                 .max_len(cams.agent.width as usize * cams.agent.height as usize)
                 .create()?,
-        )),
+            width: cams.agent.width,
+            height: cams.agent.height,
+        }),
         _ => None,
     };
     let mut stats = Stats::default();
     let mut health = Health::from_env();
     ready(&health);
     let fps = u64::from(cams.agent.fps);
-    let mut timer = PeriodicTimer::new(NS_PER_S / fps);
+    let period_ns = NS_PER_S / fps;
+    let mut timer = PeriodicTimer::new(period_ns);
     let mut ticks: u64 = 0;
     while !stop.load(Ordering::Relaxed) {
         let tick = timer.wait();
         ticks += 1;
+        let late = tick.missed.min(MAX_LATE_TICKS);
+        stats.late_ticks += late;
+        stats.dropped_ticks += tick.missed - late;
         if tick.missed > 0 {
-            stats.missed_periods += tick.missed;
-            tracing::debug!(missed = tick.missed, "the camera loop overran its period");
+            tracing::debug!(missed = tick.missed, "the camera loop woke late");
         }
         if let (Some(world), Some(robot)) = (&world, &robot) {
             let newest = robot.latest()?;
@@ -221,20 +250,23 @@ pub fn run(cfg: &rt_config::Config) -> Result<Stats, CameraError> {
             world.follow(newest.as_deref());
             stats.refused_states = world.refused_states;
         }
-        let mut agent_capture_ns = None;
-        for view in &mut views {
-            let captured = view.publish(tick.deadline_ns)?;
-            if view.id == CameraId::Agent {
-                agent_capture_ns = captured;
+        // Oldest deadline first; a device serves only the newest (it keeps its own queue).
+        for behind in (0..=late).rev() {
+            let deadline_ns = tick.deadline_ns - behind * period_ns;
+            let mut agent_capture_ns = None;
+            for view in views.iter_mut() {
+                if behind > 0 && view.source.is_device() {
+                    continue;
+                }
+                let captured = view.publish(deadline_ns)?;
+                if view.id == CameraId::Agent {
+                    agent_capture_ns = captured;
+                }
             }
-        }
-        if let (Some((world, publisher)), Some(capture_ns)) = (&masks, agent_capture_ns) {
-            let (w, h) = (cams.agent.width, cams.agent.height);
-            let mut loan = publisher.loan(w as usize * h as usize)?;
-            world.borrow_mut().render_labels(loan.payload_mut())?;
-            *loan.header_mut() = header(CameraId::Agent, PixelFormat::Label8, w, h, capture_ns);
-            loan.send()?;
-            stats.masks += 1;
+            if let (Some(masks), Some(capture_ns)) = (&masks, agent_capture_ns) {
+                masks.publish(capture_ns)?;
+                stats.masks += 1;
+            }
         }
         [stats.agent, stats.hand] = [views[0].stats, views[1].stats];
         health.watchdog();

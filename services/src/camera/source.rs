@@ -62,8 +62,9 @@ impl Source {
         }
     }
 
-    /// Whether the source can stall (a device that stops delivering).
-    pub fn can_stall(&self) -> bool {
+    /// Whether the source is a device: it paces itself (keeping its own queue of frames) and can
+    /// stall.
+    pub fn is_device(&self) -> bool {
         matches!(self, Source::V4l2(_))
     }
 }

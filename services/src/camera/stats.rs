@@ -24,8 +24,11 @@ pub struct Stats {
     pub hand: ViewStats,
     /// Label images published on `world/masks`.
     pub masks: u64,
-    /// Timer periods the loop overran: a late frame of every camera each.
-    pub missed_periods: u64,
+    /// Deadlines served late, by a wake-up more than a period after them (published then, with
+    /// their own capture time).
+    pub late_ticks: u64,
+    /// Deadlines the loop woke too late to serve at all: a frame of every camera lost each.
+    pub dropped_ticks: u64,
     /// `robot/state` samples that could not drive the synthetic world.
     pub refused_states: u64,
 }
@@ -47,8 +50,8 @@ impl fmt::Display for Stats {
         self.hand.write_named("hand", f)?;
         write!(
             f,
-            " masks={} missed_periods={} refused_states={}",
-            self.masks, self.missed_periods, self.refused_states
+            " masks={} late_ticks={} dropped_ticks={} refused_states={}",
+            self.masks, self.late_ticks, self.dropped_ticks, self.refused_states
         )
     }
 }
@@ -71,14 +74,15 @@ mod tests {
                 ..ViewStats::default()
             },
             masks: 3,
-            missed_periods: 5,
+            late_ticks: 5,
+            dropped_ticks: 7,
             refused_states: 6,
         };
         assert_eq!(
             stats.to_string(),
             "agent_frames=3 agent_empty=1 agent_dropped=2 agent_stalls=0 \
              hand_frames=4 hand_empty=0 hand_dropped=0 hand_stalls=0 \
-             masks=3 missed_periods=5 refused_states=6"
+             masks=3 late_ticks=5 dropped_ticks=7 refused_states=6"
         );
     }
 }

@@ -116,6 +116,12 @@ impl Streaming {
             device: path.clone(),
             io,
         })?;
+        device.query_caps().map_err(|e| {
+            device_error(
+                "querying its capabilities (VIDIOC_QUERYCAP; is it a V4L2 capture device?)",
+                e,
+            )
+        })?;
         let offered = device
             .enum_formats()
             .map_err(|e| device_error("listing its formats (VIDIOC_ENUM_FMT)", e))?;
