@@ -47,6 +47,7 @@ fn needed(cfg: &Config) -> Vec<ServiceSpec> {
     if cfg.robot.kind == RobotKind::Sim {
         services.push(spec("ursim", "flowrt-ursim", 10, false));
     }
+    services.push(spec("camera", "flowrt-camera", 30, false));
     if cfg.recorder.enabled {
         services.push(spec("recorder", "flowrt-recorder", 10, false));
     }
@@ -93,6 +94,14 @@ mod tests {
                 .iter()
                 .all(|s| s.name != "ursim")
         );
+    }
+
+    #[test]
+    fn the_cameras_start_after_the_simulator() {
+        let plan = Plan::for_config(&Config::embedded());
+        let names: Vec<&str> = plan.services.iter().map(|s| s.name).collect();
+        let at = |name| names.iter().position(|&n| n == name);
+        assert!(at("camera") > at("ursim"), "{names:?}");
     }
 
     #[test]
