@@ -1,6 +1,9 @@
 //! Library code of flowrt's services, shared by their binaries and the integration tests.
 
 pub mod camera;
+pub mod infer;
+pub mod policy;
+pub mod predictor;
 pub mod recorder;
 pub mod ursim;
 pub mod up;

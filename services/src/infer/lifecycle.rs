@@ -1,0 +1,51 @@
+//! The lifecycle both inference services share: configure (logging, signals, the config file),
+//! ready (model warmed up, ports open), run, stop (on SIGTERM/SIGINT, with a summary).
+
+use std::io::Write;
+use std::path::PathBuf;
+
+use clap::Parser;
+
+use super::shutdown::{self, SignalError};
+
+/// Command line of an inference service.
+#[derive(Debug, Parser)]
+struct Cli {
+    /// flowrt.toml of the deployment (default: the embedded one).
+    #[arg(long)]
+    config: Option<PathBuf>,
+}
+
+/// A service could not start.
+#[derive(Debug, thiserror::Error)]
+pub enum StartError {
+    #[error(transparent)]
+    Config(#[from] rt_config::ConfigErrors),
+    #[error(transparent)]
+    Signal(#[from] SignalError),
+}
+
+/// Logs to stderr (`RUST_LOG` filters, default info), routes SIGTERM/SIGINT to
+/// [`shutdown::requested`], and loads the config named by `--config`.
+pub fn configure() -> Result<rt_config::Config, StartError> {
+    tracing_subscriber::fmt()
+        .with_writer(std::io::stderr)
+        .with_env_filter(
+            tracing_subscriber::EnvFilter::try_from_default_env().unwrap_or_else(|_| "info".into()),
+        )
+        .init();
+    let cli = Cli::parse();
+    shutdown::install()?;
+    Ok(rt_config::Config::load(cli.config.as_deref())?)
+}
+
+/// The one place a service says it is ready, after its model is warmed up and its ports are
+/// open: prints `SERVICE ready` on stdout (flushed; tests wait for it) and logs it. systemd's
+/// notify goes here too.
+pub fn ready(service: &str) {
+    tracing::info!(service, "ready");
+    let mut out = std::io::stdout().lock();
+    // A closed stdout (a service under systemd without a terminal) must not stop the service.
+    let _ = writeln!(out, "{service} ready");
+    let _ = out.flush();
+}
