@@ -1,26 +1,19 @@
-//! Starts the real `flowrt-camera` on a temp config with a bus namespace of its own, waits until
-//! it is ready, and collects frames from its topics in the test's process.
+//! Starts the real `flowrt-camera` on a temp config with a bus namespace of its own, and collects
+//! frames from its topics in the test's process.
 
 use std::collections::HashMap;
-use std::io::{BufRead, BufReader};
-use std::path::PathBuf;
-use std::process::Stdio;
-use std::sync::mpsc;
-use std::time::{Duration, Instant};
 
 use flowrt_runtime::bus::{Bus, SliceSubscriber};
 use flowrt_runtime::msg::{FrameHeader, topic};
 
-use crate::{KillOnDrop, command, unique_namespace};
+use crate::service::Service;
+use crate::unique_namespace;
 
-/// Longest wait for a line or a frame; generous, the machine is shared.
-pub const WAIT: Duration = Duration::from_secs(30);
+pub use crate::service::WAIT;
 
 /// A running flowrt-camera; killed on drop.
 pub struct Camera {
-    child: KillOnDrop,
-    lines: mpsc::Receiver<String>,
-    stderr: PathBuf,
+    service: Service,
     /// The bus namespace it publishes in.
     pub namespace: String,
     /// Holds the config and the log.
@@ -95,66 +88,20 @@ impl Camera {
             format!("[bus]\nnamespace = \"{namespace}\"\n{config}"),
         )
         .expect("writing the config");
-        let stderr = dir.path().join("camera.log");
-        let mut child = command("flowrt-camera")
-            .arg("--config")
-            .arg(&path)
-            .stdout(Stdio::piped())
-            .stderr(std::fs::File::create(&stderr).expect("the log file"))
-            .spawn()
-            .expect("flowrt-camera starts");
-        let stdout = child.stdout.take().expect("piped stdout");
-        let (tx, lines) = mpsc::channel();
-        std::thread::spawn(move || {
-            for line in BufReader::new(stdout).lines().map_while(Result::ok) {
-                let _ = tx.send(line);
-            }
-        });
-        let camera = Camera {
-            child: KillOnDrop(child),
-            lines,
-            stderr,
+        Camera {
+            service: Service::start("flowrt-camera", &path),
             namespace: namespace.to_owned(),
             dir,
-        };
-        camera.expect_line("flowrt-camera ready");
-        camera
+        }
     }
 
     /// What the camera logged so far.
     pub fn log(&self) -> String {
-        std::fs::read_to_string(&self.stderr).unwrap_or_default()
-    }
-
-    fn expect_line(&self, prefix: &str) -> String {
-        let end = Instant::now() + WAIT;
-        while let Some(left) = end.checked_duration_since(Instant::now()) {
-            match self.lines.recv_timeout(left) {
-                Ok(line) if line.starts_with(prefix) => return line,
-                Ok(_) => {}
-                Err(_) => break,
-            }
-        }
-        panic!(
-            "flowrt-camera never printed {prefix:?}; its log:\n{}",
-            self.log()
-        );
+        self.service.log()
     }
 
     /// SIGTERM; checks it exits 0 and returns the counters of its summary line.
-    pub fn stop(mut self) -> HashMap<String, u64> {
-        // SAFETY: kill(2) on our own child's pid.
-        unsafe { libc::kill(self.child.0.id() as i32, libc::SIGTERM) };
-        let line = self.expect_line("flowrt-camera summary");
-        let status = self.child.0.wait().expect("waiting for flowrt-camera");
-        assert!(
-            status.success(),
-            "flowrt-camera exited {status}; log:\n{}",
-            self.log()
-        );
-        line.split_whitespace()
-            .filter_map(|kv| kv.split_once('='))
-            .filter_map(|(k, v)| Some((k.to_owned(), v.parse().ok()?)))
-            .collect()
+    pub fn stop(self) -> HashMap<String, f64> {
+        self.service.stop()
     }
 }

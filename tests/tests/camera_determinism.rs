@@ -60,7 +60,7 @@ fn run(seed: u64) -> Vec<Tick> {
         ticks.push(first_tick_after(&views, published_ns, &camera));
     }
     let summary = camera.stop();
-    assert_eq!(summary["refused_states"], 0);
+    assert_eq!(summary["refused_states"], 0.0);
     ticks
 }
 

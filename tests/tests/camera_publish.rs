@@ -94,5 +94,5 @@ fn both_views_and_masks_arrive_at_30_hz_with_correct_headers() {
     );
     assert_eq!(summary["agent_frames"], summary["hand_frames"]);
     assert_eq!(summary["agent_frames"], summary["masks"]);
-    assert!(summary["agent_frames"] >= agent.len() as u64);
+    assert!(summary["agent_frames"] >= agent.len() as f64);
 }

@@ -82,5 +82,5 @@ fn a_recording_replays_with_its_frames_and_intervals() {
     // Both recordings start together, so both views carry the same capture times.
     let times = |g: &Vec<Frame>| g.iter().map(|f| f.header.capture_ns).collect::<Vec<_>>();
     assert_eq!(times(&got[0]), times(&got[1]));
-    assert_eq!(summary["agent_dropped"] + summary["hand_dropped"], 0);
+    assert_eq!(summary["agent_dropped"] + summary["hand_dropped"], 0.0);
 }
