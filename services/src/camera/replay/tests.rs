@@ -101,3 +101,65 @@ fn bad_recordings_name_the_file_and_the_fix() {
         .to_string();
     assert!(header.contains("first line"), "{header}");
 }
+
+/// An MCAP episode as flowrt-recorder writes it, with agent frames filled with 1, 2, ...
+/// captured at `times_ns` (CLOCK_MONOTONIC) and one hand frame.
+fn record_mcap(times_ns: &[u64], width: u32) -> tempfile::TempDir {
+    use crate::recorder::{Channel, EpisodeWriter, RawImage};
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("episode.mcap");
+    let mut writer = EpisodeWriter::create(&path, rt_config::Compression::Lz4, 256).unwrap();
+    fn image(data: &[u8], width: u32) -> RawImage<'_> {
+        RawImage {
+            stamp_unix_ns: 0,
+            frame_id: "camera",
+            width,
+            height: H,
+            encoding: "rgb8",
+            step: width * 3,
+            data,
+        }
+    }
+    for (k, &t) in times_ns.iter().enumerate() {
+        let data = vec![k as u8 + 1; (width * H * 3) as usize];
+        writer
+            .write_image(Channel::FramesAgent, image(&data, width), t + 7, t)
+            .unwrap();
+    }
+    let hand = vec![99; (width * H * 3) as usize];
+    writer
+        .write_image(Channel::FramesHand, image(&hand, width), 1, 1)
+        .unwrap();
+    writer.finish(&Default::default()).unwrap();
+    dir
+}
+
+#[test]
+fn an_mcap_episode_plays_its_cameras_channel_at_its_capture_times() {
+    let dir = record_mcap(&[2_000_000, 2_100_000, 2_250_000], W);
+    let episode = dir.path().join("episode.mcap");
+    let mut r = Replay::open("agent", &camera(&episode)).unwrap();
+    let f = |capture_ns| Grab::Frame {
+        capture_ns,
+        skipped: 0,
+    };
+    assert_eq!(frame(&mut r, 500), (f(500), 1));
+    assert_eq!(frame(&mut r, 100_500), (f(100_500), 2));
+    assert_eq!(frame(&mut r, 250_500), (f(250_500), 3));
+    assert_eq!(frame(&mut r, 400_000).0, Grab::Ended);
+    let mut hand = Replay::open("hand", &camera(&episode)).unwrap();
+    assert_eq!(frame(&mut hand, 10), (f(10), 99));
+}
+
+#[test]
+fn an_mcap_episode_of_another_size_names_the_keys_to_set() {
+    let dir = record_mcap(&[0, 100], W * 2);
+    let err = Replay::open("agent", &camera(&dir.path().join("episode.mcap")))
+        .unwrap_err()
+        .to_string();
+    assert!(
+        err.contains("/frames/agent") && err.contains("8x2"),
+        "{err}"
+    );
+    assert!(err.contains("cameras.agent is 4x2"), "{err}");
+}
