@@ -6,6 +6,12 @@ Writes small safetensors fixtures into models/tests/fixtures/ that the Rust test
     python3 -m venv /work/venv-torch && /work/venv-torch/bin/pip install torch safetensors numpy diffusers
     /work/venv-torch/bin/python models/reference/reference.py
 
+With `--time` it writes no fixtures: it times the same architectures and sizes as
+`cargo run --release -p flowrt-benches --bin inference` (random weights, zero inputs, CPU) and prints
+the same JSON, for a side-by-side comparison (docs/performance-inference.md):
+
+    /work/venv-torch/bin/python models/reference/reference.py --time --preset tiny --threads 2 --json torch-tiny.json
+
 - ConditionalUnet1D: a faithful copy of real-stanford/diffusion_policy's
   diffusion_policy/model/diffusion/conditional_unet1d.py (and conv1d_components.py,
   positional_embedding.py), same module structure, so state_dict names are the reference's.
@@ -18,8 +24,11 @@ Writes small safetensors fixtures into models/tests/fixtures/ that the Rust test
   min-max normalizers as buffers) whose state_dict the Rust FlowPolicy loads by name.
 """
 
+import argparse
+import json
 import math
 import os
+import time
 
 import torch
 import torch.nn as nn
@@ -675,5 +684,102 @@ def main():
     print(f"fixtures: {total / 1e6:.2f} MB in {OUT}")
 
 
+# ---------------------------------------------------------------- timing (--time)
+
+
+# The presets of flowrt-models (flow_predictor::Config, policy::Config) and the DINOv2 input size
+# flowrt-policy feeds (the tiny ViT's 56 px, ViT-S/14 at 224 px).
+PRESETS = {
+    "tiny": dict(
+        predictor=dict(image_size=(96, 96), patch_size=8, dim=64, depth=2, heads=2, mlp_ratio=2, h_o=3, h_f=16, mask_size=(48, 48), instr_dim=32),
+        vit=dict(img_size=56, patch_size=14, dim=64, depth=2, num_heads=2, mlp_ratio=2),
+        flow=dict(flow_channels=[16, 32], flow_groups=8, flow_dim=64),
+        proprio_hidden=32,
+        unet=dict(diffusion_step_embed_dim=32, down_dims=[32, 64, 128], kernel_size=5, n_groups=8),
+        image_px=56,
+        samples=50,
+    ),
+    "paper": dict(
+        predictor=dict(image_size=(224, 224), patch_size=14, dim=384, depth=12, heads=6, mlp_ratio=4, h_o=3, h_f=16, mask_size=(64, 64), instr_dim=768),
+        vit=dict(img_size=518, patch_size=14, dim=384, depth=12, num_heads=6, mlp_ratio=4),
+        flow=dict(flow_channels=[32, 64, 128], flow_groups=8, flow_dim=256),
+        proprio_hidden=64,
+        unet=dict(diffusion_step_embed_dim=128, down_dims=[256, 512, 1024], kernel_size=5, n_groups=8),
+        image_px=224,
+        samples=5,
+    ),
+}
+
+
+def percentiles_ms(samples, f, warmup=2):
+    for _ in range(warmup):
+        f()
+    times = []
+    for _ in range(samples):
+        t0 = time.perf_counter()
+        f()
+        times.append((time.perf_counter() - t0) * 1e3)
+    times.sort()
+    # Nearest rank, as HdrHistogram's value_at_quantile reports.
+    rank = lambda q: times[min(len(times) - 1, max(0, math.ceil(q * len(times)) - 1))]
+    return {"p50": rank(0.5), "p99": rank(0.99)}
+
+
+@torch.inference_mode()
+def time_preset(name, samples, ddim_steps):
+    from diffusers import DDIMScheduler
+
+    p = PRESETS[name]
+    samples = samples or p["samples"]
+    pc = p["predictor"]
+    predictor = FlowPredictor(**pc).eval()
+    frames = torch.zeros(1, pc["h_o"], 3, *pc["image_size"])
+    instr = torch.zeros(1, pc["instr_dim"])
+    predictor_ms = percentiles_ms(samples, lambda: predictor(frames, instr))
+
+    h_o, px = pc["h_o"], p["image_px"]
+    policy = FlowPolicy(vit=p["vit"], h_f=pc["h_f"], proprio_dim=7, proprio_hidden=p["proprio_hidden"], action_dim=7, h_o=h_o, unet=p["unet"], **p["flow"]).eval()
+    agent = torch.zeros(1, h_o, 3, px, px)
+    hand = torch.zeros(1, h_o, 3, px, px)
+    proprio = torch.zeros(1, h_o, 7)
+    flow = torch.zeros(1, pc["h_f"], *pc["mask_size"])
+    sched = DDIMScheduler(num_train_timesteps=100, beta_schedule="squaredcos_cap_v2", clip_sample=True, set_alpha_to_one=True, steps_offset=0, prediction_type="epsilon")
+    sched.set_timesteps(ddim_steps)
+    policy_ms = percentiles_ms(samples, lambda: policy.denoise(agent, hand, proprio, flow, sched, torch.randn(1, 16, 7)))
+
+    g = h_o * (2 * p["vit"]["dim"] + p["proprio_hidden"]) + p["flow"]["flow_dim"]
+    unet = policy.model
+    x, t, cond = torch.zeros(1, 16, 7), torch.full((1,), 50.0), torch.zeros(1, g)
+    unet_ms = percentiles_ms(max(samples, 10), lambda: unet(x, t, cond))
+    return {
+        "preset": name,
+        "predictor_ms": predictor_ms,
+        "policy_ms": policy_ms,
+        "unet_call_ms": {"p50": unet_ms["p50"]},
+        "ddim_steps": ddim_steps,
+        "threads": torch.get_num_threads(),
+    }
+
+
+def cli():
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--time", action="store_true", help="time the presets instead of writing fixtures")
+    ap.add_argument("--preset", choices=sorted(PRESETS), default="tiny")
+    ap.add_argument("--threads", type=int, default=2, help="torch.set_num_threads")
+    ap.add_argument("--samples", type=int, default=None, help="timed calls (default 50 tiny, 5 paper)")
+    ap.add_argument("--ddim-steps", type=int, default=10)
+    ap.add_argument("--json", help="write the results here too")
+    args = ap.parse_args()
+    if not args.time:
+        main()
+        return
+    torch.set_num_threads(args.threads)
+    report = json.dumps(time_preset(args.preset, args.samples, args.ddim_steps))
+    print(report)
+    if args.json:
+        with open(args.json, "w") as f:
+            f.write(report)
+
+
 if __name__ == "__main__":
-    main()
+    cli()
