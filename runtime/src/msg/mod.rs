@@ -22,6 +22,7 @@
 mod action;
 mod event;
 mod frame;
+pub mod layout;
 mod robot;
 mod stamp;
 pub mod topic;
