@@ -1,6 +1,8 @@
 //! Shared pieces of flowrt's measurement harnesses: percentile summaries in the JSON shape every
 //! harness writes.
 
+pub mod plot;
+
 use hdrhistogram::Histogram;
 use serde::Serialize;
 
