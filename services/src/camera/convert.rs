@@ -76,7 +76,7 @@ pub fn yuyv_to_rgb8(
     stride_bytes: usize,
     rgb: &mut [u8],
 ) -> Result<(), ConvertError> {
-    if width % 2 != 0 {
+    if !width.is_multiple_of(2) {
         return Err(ConvertError::OddWidth { width });
     }
     check_destination(rgb, width, height)?;

@@ -270,7 +270,7 @@ pub fn run(cfg: &rt_config::Config) -> Result<Stats, CameraError> {
         }
         [stats.agent, stats.hand] = [views[0].stats, views[1].stats];
         health.watchdog();
-        if ticks % fps == 0 {
+        if ticks.is_multiple_of(fps) {
             health.status(&status(&stats, &views));
         }
     }
