@@ -3,8 +3,8 @@
 
 use std::collections::HashMap;
 
-use flowrt_runtime::bus::{Bus, SliceSubscriber};
-use flowrt_runtime::msg::{FrameHeader, topic};
+use flowrt_runtime::bus::{Bus, Publisher, SliceSubscriber};
+use flowrt_runtime::msg::{FrameHeader, RobotState, topic};
 
 use crate::service::Service;
 use crate::unique_namespace;
@@ -55,6 +55,43 @@ impl Views {
             masks: sub(topic::WORLD_MASKS),
             _bus: bus,
         }
+    }
+}
+
+/// The test playing the servo: `robot/state` of a namespace, which drives the synthetic world.
+pub struct Robot {
+    publisher: Publisher<RobotState>,
+    _bus: Bus,
+}
+
+impl Robot {
+    /// A `robot/state` publisher on `namespace`.
+    pub fn new(namespace: &str) -> Robot {
+        let bus = Bus::builder()
+            .namespace(namespace)
+            .name("camera_test_servo")
+            .create()
+            .expect("the test's bus node");
+        let publisher = bus
+            .publisher::<RobotState>(topic::ROBOT_STATE)
+            .create()
+            .expect("a robot/state publisher");
+        Robot {
+            publisher,
+            _bus: bus,
+        }
+    }
+
+    /// Publishes state `seq` at `host_ns` with the TCP at `tcp_pose` (gripper closed).
+    pub fn send(&self, seq: u64, host_ns: u64, tcp_pose: [f64; 6]) {
+        self.publisher
+            .send(RobotState {
+                seq,
+                host_ns,
+                tcp_pose,
+                ..RobotState::default()
+            })
+            .expect("publishing robot/state");
     }
 }
 

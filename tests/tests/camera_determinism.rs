@@ -8,10 +8,8 @@
 use std::collections::HashMap;
 use std::time::Instant;
 
-use flowrt_runtime::bus::Bus;
-use flowrt_runtime::msg::{RobotState, topic};
 use flowrt_runtime::time::now_ns;
-use flowrt_tests::camera::{Camera, Frame, Views, WAIT, drain};
+use flowrt_tests::camera::{Camera, Frame, Robot, Views, WAIT, drain};
 
 const STATES: usize = 40;
 /// The robot's state period in this test, as a 30 Hz servo would stamp it.
@@ -36,27 +34,15 @@ fn run(seed: u64) -> Vec<Tick> {
          [cameras.agent]\nwidth = 160\nheight = 120\n[cameras.hand]\nwidth = 96\nheight = 64\n"
     );
     let (camera, views) = Camera::start("determinism", &config);
-    let bus = Bus::builder()
-        .namespace(&camera.namespace)
-        .name("determinism_servo")
-        .create()
-        .unwrap();
-    let robot = bus
-        .publisher::<RobotState>(topic::ROBOT_STATE)
-        .create()
-        .unwrap();
+    let robot = Robot::new(&camera.namespace);
     let mut ticks = Vec::new();
     for k in 0..STATES {
         let published_ns = now_ns();
-        robot
-            .send(RobotState {
-                seq: k as u64 + 1,
-                host_ns: 1_000_000_000 + k as u64 * STATE_DT_NS,
-                tcp_pose: tcp_at(k),
-                gripper_width_m: 0.0,
-                ..RobotState::default()
-            })
-            .unwrap();
+        robot.send(
+            k as u64 + 1,
+            1_000_000_000 + k as u64 * STATE_DT_NS,
+            tcp_at(k),
+        );
         ticks.push(first_tick_after(&views, published_ns, &camera));
     }
     let summary = camera.stop();

@@ -5,10 +5,8 @@
 use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant};
 
-use flowrt_runtime::bus::Bus;
-use flowrt_runtime::msg::{RobotState, topic};
 use flowrt_runtime::time::now_ns;
-use flowrt_tests::camera::{Camera, Frame, Views, WAIT, drain};
+use flowrt_tests::camera::{Camera, Frame, Robot, Views, WAIT, drain};
 use flowrt_tests::{KillOnDrop, command, unique_namespace};
 
 const SIZE: &str =
@@ -70,15 +68,7 @@ fn a_recorded_episode_replays_with_the_frames_and_intervals_it_was_recorded_with
     let camera = Camera::start_in(&namespace, SIZE);
 
     // The arm sweeps across the table (3 mm every 20 ms), so the hand view changes.
-    let bus = Bus::builder()
-        .namespace(&namespace)
-        .name("record_replay_servo")
-        .create()
-        .unwrap();
-    let robot = bus
-        .publisher::<RobotState>(topic::ROBOT_STATE)
-        .create()
-        .unwrap();
+    let robot = Robot::new(&namespace);
     // The recorder stops while this test still receives, so all it recorded is in `live`.
     let (start, pid) = (Instant::now(), recorder.0.id() as i32);
     let (mut seq, mut stopped) = (0, false);
@@ -90,19 +80,12 @@ fn a_recorded_episode_replays_with_the_frames_and_intervals_it_was_recorded_with
         }
         let step = (start.elapsed().as_millis() / 20).min(150) as f64;
         seq += 1;
-        let _ = robot.send(RobotState {
+        let x_m = 0.15 - 0.003 * step;
+        robot.send(
             seq,
-            host_ns: now_ns(),
-            tcp_pose: [
-                0.15 - 0.003 * step,
-                -0.55,
-                0.05,
-                std::f64::consts::PI,
-                0.0,
-                0.0,
-            ],
-            ..RobotState::default()
-        });
+            now_ns(),
+            [x_m, -0.55, 0.05, std::f64::consts::PI, 0.0, 0.0],
+        );
     });
     assert!(recorder.0.wait().unwrap().success());
     camera.stop();
