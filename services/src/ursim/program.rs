@@ -9,12 +9,12 @@ use flowrt_runtime::robot_program::{
     ServoMode,
 };
 
-/// The program's variables (`last_seq`, `stale_s`, `moving` in the script).
+/// The program's variables (`last_seq` and `stale_s` in the script; its `moving` is implicit
+/// here, as stopping an arm that stands is a no-op).
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct ServoProgram {
     last_seq: i32,
     stale_s: f64,
-    moving: bool,
 }
 
 impl ServoProgram {
@@ -26,7 +26,6 @@ impl ServoProgram {
         ServoProgram {
             last_seq,
             stale_s: 0.0,
-            moving: false,
         }
     }
 
@@ -53,7 +52,6 @@ impl ServoProgram {
         let (lookahead_s, gain) = (double(REG_IN_LOOKAHEAD_S), double(REG_IN_GAIN));
         let state = if watchdog_expired || mode == ServoMode::Stop {
             arm.stop_step(double(REG_IN_STOP_DECEL_RAD_S2), dt_s);
-            self.moving = arm.qd_rad_s() != [0.0; 6];
             if watchdog_expired {
                 ProgramState::WatchdogStopped
             } else {
@@ -66,7 +64,6 @@ impl ServoProgram {
                 target
             };
             arm.servo_step(&q, lookahead_s, gain, dt_s)?;
-            self.moving = true;
             ProgramState::Servoing
         } else {
             arm.stop_step(double(REG_IN_STOP_DECEL_RAD_S2), dt_s);
