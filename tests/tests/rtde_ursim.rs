@@ -384,6 +384,9 @@ fn a_silent_link_is_detected_and_the_client_reconnects_with_backoff() {
         client.is_silent(Instant::now()),
         "10 periods without a package is a silent link"
     );
+    // The silent session still holds the servo registers; reconnecting must free them first.
+    client.reconnect().expect("reconnecting over a silent link");
+    assert_eq!(client.counters().reconnects, 1);
     assert_eq!(sim.control("freeze off"), "ok");
 
     assert_eq!(sim.control("refuse on"), "ok");
@@ -405,7 +408,7 @@ fn a_silent_link_is_detected_and_the_client_reconnects_with_backoff() {
     }
     assert_eq!(sim.control("refuse off"), "ok");
     client.reconnect().expect("the controller accepts again");
-    assert_eq!(client.counters().reconnects, 1);
+    assert_eq!(client.counters().reconnects, 2);
     let before = client.samples();
     poll_until(
         &mut client,

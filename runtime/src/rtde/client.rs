@@ -436,9 +436,19 @@ impl Client {
         Ok(())
     }
 
-    /// Opens a fresh session with exponential backoff, keeping the counters. Blocks: call it
-    /// from the link-down path, not from a healthy tick.
+    /// Shuts the socket down, so the controller ends this session and frees its inputs before a
+    /// [`Client::reconnect`] claims them again (a silent link is still open). Polling fails after.
+    pub fn shutdown(&mut self) {
+        // An already dead socket has nothing left to shut down.
+        let _ = self.stream.shutdown(std::net::Shutdown::Both);
+    }
+
+    /// Closes this session and opens a fresh one with exponential backoff, keeping the counters.
+    /// Blocks: call it from the link-down path, not from a healthy tick.
     pub fn reconnect(&mut self) -> Result<(), ConnectError> {
+        // A silent link may still be open: close it so the controller frees its input registers
+        // (an attempt that still meets IN_USE is retried after the backoff).
+        self.shutdown();
         let mut backoff = Backoff::new(self.config.backoff_initial, self.config.backoff_max);
         let mut last = None;
         for attempt in 1..=self.config.reconnect_attempts {
