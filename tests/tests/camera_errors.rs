@@ -24,6 +24,13 @@ fn run(config: &str) -> (std::process::ExitStatus, String) {
     )
 }
 
+/// A default build has no V4L2 (it needs libclang); then the error must say how to get it.
+/// .ci/run also runs these tests on a build with `--features flowrt-services/v4l2`.
+fn built_without_v4l2(stderr: &str) -> bool {
+    stderr.contains("built without V4L2 support")
+        && stderr.contains("--features flowrt-services/v4l2")
+}
+
 #[test]
 fn a_missing_device_fails_naming_it() {
     let (status, stderr) =
@@ -31,7 +38,10 @@ fn a_missing_device_fails_naming_it() {
     assert!(!status.success());
     assert!(stderr.contains("cameras.hand"), "{stderr}");
     assert!(stderr.contains("/dev/video-flowrt-missing"), "{stderr}");
-    assert!(stderr.contains("No such file"), "{stderr}");
+    assert!(
+        stderr.contains("No such file") || built_without_v4l2(&stderr),
+        "{stderr}"
+    );
 }
 
 #[test]
@@ -44,7 +54,10 @@ fn a_file_that_is_no_video_device_fails_naming_it() {
     assert!(!status.success());
     assert!(stderr.contains("cameras.agent"), "{stderr}");
     assert!(stderr.contains(&device), "{stderr}");
-    assert!(stderr.contains("VIDIOC_QUERYCAP"), "{stderr}");
+    assert!(
+        stderr.contains("VIDIOC_QUERYCAP") || built_without_v4l2(&stderr),
+        "{stderr}"
+    );
 }
 
 #[test]

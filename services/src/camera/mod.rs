@@ -28,6 +28,13 @@ pub mod source;
 pub mod stall;
 pub mod stats;
 pub mod synthetic;
+// V4L2 needs libclang at build time (bindgen in the v4l crate), so it is a feature: the default
+// build needs nothing but the Rust toolchain, and a camera PC builds with `--features
+// flowrt-services/v4l2`.
+#[cfg(feature = "v4l2")]
+pub mod v4l2;
+#[cfg(not(feature = "v4l2"))]
+#[path = "v4l2_absent.rs"]
 pub mod v4l2;
 
 pub use error::CameraError;
