@@ -89,4 +89,11 @@ impl Service {
             .map(|(k, v)| (k.to_owned(), v.parse().unwrap_or(f64::NAN)))
             .collect()
     }
+
+    /// SIGKILL, as a crash would: no summary, nothing cleaned up.
+    pub fn kill9(mut self) {
+        // SAFETY: kill(2) on our own child's pid.
+        unsafe { libc::kill(self.child.0.id() as i32, libc::SIGKILL) };
+        let _ = self.child.0.wait();
+    }
 }

@@ -9,11 +9,9 @@
 //! the services run the tiny preset on 64x48 frames, one test at a time.
 
 use std::collections::HashMap;
-use std::io::{BufRead, BufReader};
 use std::path::{Path, PathBuf};
-use std::process::Stdio;
 use std::sync::atomic::{AtomicBool, Ordering};
-use std::sync::{Arc, Mutex, MutexGuard, mpsc};
+use std::sync::{Arc, Mutex, MutexGuard};
 use std::thread::JoinHandle;
 use std::time::{Duration, Instant};
 
@@ -23,7 +21,8 @@ use flowrt_runtime::msg::{
     RobotState, topic,
 };
 use flowrt_runtime::time::now_ns;
-use flowrt_tests::{KillOnDrop, command, unique_namespace};
+use flowrt_tests::service::{Service, WAIT};
+use flowrt_tests::{command, unique_namespace};
 use tempfile::TempDir;
 
 const W: u32 = 64;
@@ -31,7 +30,6 @@ const H: u32 = 48;
 const ACTION_DT_MS: f64 = 100.0;
 /// Generous, so a loaded machine never misses it unless the predictor is gone.
 const FLOW_DEADLINE_MS: f64 = 1500.0;
-const WAIT: Duration = Duration::from_secs(30);
 
 /// The services share two cores with the test: one test at a time.
 static SERIAL: Mutex<()> = Mutex::new(());
@@ -49,80 +47,6 @@ fn config(dir: &Path, namespace: &str) -> PathBuf {
     );
     std::fs::write(&path, text).unwrap();
     path
-}
-
-/// A running service: stdout lines arrive on a channel, stderr goes to a file shown on failure.
-struct Service {
-    name: &'static str,
-    child: KillOnDrop,
-    lines: mpsc::Receiver<String>,
-    stderr: PathBuf,
-}
-
-impl Service {
-    fn start(name: &'static str, config: &Path) -> Service {
-        let stderr = config.with_file_name(format!("{name}-{}.log", now_ns()));
-        let mut child = command(name)
-            .arg("--config")
-            .arg(config)
-            .stdout(Stdio::piped())
-            .stderr(std::fs::File::create(&stderr).unwrap())
-            .spawn()
-            .unwrap_or_else(|e| panic!("{name} starts: {e}"));
-        let stdout = child.stdout.take().unwrap();
-        let (tx, lines) = mpsc::channel();
-        std::thread::spawn(move || {
-            for line in BufReader::new(stdout).lines().map_while(Result::ok) {
-                let _ = tx.send(line);
-            }
-        });
-        let service = Service {
-            name,
-            child: KillOnDrop(child),
-            lines,
-            stderr,
-        };
-        service.expect_line(&format!("{name} ready"));
-        service
-    }
-
-    fn log(&self) -> String {
-        std::fs::read_to_string(&self.stderr).unwrap_or_default()
-    }
-
-    /// Waits for a stdout line starting with `prefix`.
-    fn expect_line(&self, prefix: &str) -> String {
-        let end = Instant::now() + WAIT;
-        while let Some(left) = end.checked_duration_since(Instant::now()) {
-            match self.lines.recv_timeout(left) {
-                Ok(line) if line.starts_with(prefix) => return line,
-                Ok(_) => {}
-                Err(_) => break,
-            }
-        }
-        panic!(
-            "{} never printed {prefix:?}; its log:\n{}",
-            self.name,
-            self.log()
-        );
-    }
-
-    /// SIGTERM, then the `key=value` pairs of its summary line.
-    fn stop(self) -> HashMap<String, f64> {
-        // SAFETY: kill(2) on our own child's pid.
-        unsafe { libc::kill(self.child.0.id() as i32, libc::SIGTERM) };
-        let line = self.expect_line(&format!("{} summary", self.name));
-        line.split_whitespace()
-            .filter_map(|kv| kv.split_once('='))
-            .map(|(k, v)| (k.to_owned(), v.parse().unwrap_or(f64::NAN)))
-            .collect()
-    }
-
-    fn kill9(mut self) {
-        // SAFETY: kill(2) on our own child's pid.
-        unsafe { libc::kill(self.child.0.id() as i32, libc::SIGKILL) };
-        let _ = self.child.0.wait();
-    }
 }
 
 /// The test's camera and servo: frames of both views every 33 ms (the same capture time for
