@@ -5,5 +5,6 @@ pub mod infer;
 pub mod policy;
 pub mod predictor;
 pub mod recorder;
+pub mod servo;
 pub mod ursim;
 pub mod up;

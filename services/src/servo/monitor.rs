@@ -1,0 +1,137 @@
+//! The servo's normal thread: starts the servo thread, then turns its records into logs,
+//! histograms, health reports and program restarts until it ends.
+
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
+use std::time::{Duration, Instant};
+
+use flowrt_runtime::health::Health;
+use flowrt_runtime::msg::{EventKind, Reason, ServoEvent};
+use flowrt_runtime::robot_program;
+use rt_config::Config;
+use rtrb::RingBuffer;
+
+use super::record::{RING_CAPACITY, Record};
+use super::startup::{Endpoints, IO_TIMEOUT};
+use super::stats::{Stats, Summary};
+use super::{ServoError, servo_loop};
+
+/// How often the summary is logged and the health status updated.
+const SUMMARY_EVERY: Duration = Duration::from_secs(1);
+/// How often the ring is drained.
+const DRAIN_EVERY: Duration = Duration::from_millis(10);
+/// Least time between two uploads of the servo program.
+const UPLOAD_EVERY: Duration = Duration::from_secs(2);
+
+/// Runs the servo until `stop` is set (SIGTERM/SIGINT) and the arm has stopped; returns what it
+/// counted. Call it from the main thread.
+pub fn run(cfg: &Config, stop: Arc<AtomicBool>) -> Result<Summary, ServoError> {
+    let ep = Endpoints::from_config(&cfg.robot)?;
+    let (producer, mut consumer) = RingBuffer::<Record>::new(RING_CAPACITY);
+    let dropped = Arc::new(AtomicU64::new(0));
+    let thread_cfg = cfg.clone();
+    let (thread_stop, thread_dropped) = (Arc::clone(&stop), Arc::clone(&dropped));
+    let servo = std::thread::Builder::new()
+        .name("flowrt-servo".into())
+        .spawn(move || servo_loop::run(&thread_cfg, ep, &thread_stop, producer, thread_dropped))
+        .map_err(|source| ServoError::Spawn {
+            what: "servo",
+            source,
+        })?;
+    let mut monitor = Monitor {
+        health: Health::from_env(),
+        stats: Stats::new("other"),
+        script: ep.script,
+        last_upload: None,
+    };
+    let mut last_summary = Instant::now();
+    loop {
+        let finished = servo.is_finished();
+        while let Ok(record) = consumer.pop() {
+            monitor.handle(&record);
+        }
+        if finished {
+            break;
+        }
+        if last_summary.elapsed() >= SUMMARY_EVERY {
+            last_summary = Instant::now();
+            monitor.report(dropped.swap(0, Ordering::Relaxed));
+        }
+        monitor.health.watchdog();
+        std::thread::sleep(DRAIN_EVERY);
+    }
+    monitor.health.stopping();
+    let result = servo.join().map_err(|_| ServoError::Panicked)?;
+    monitor.stats.dropped(dropped.swap(0, Ordering::Relaxed));
+    let summary = monitor.stats.summary();
+    tracing::info!("servo stopped: {summary}");
+    result.map(|_| summary)
+}
+
+struct Monitor {
+    health: Health,
+    stats: Stats,
+    script: std::net::SocketAddr,
+    last_upload: Option<Instant>,
+}
+
+impl Monitor {
+    fn handle(&mut self, record: &Record) {
+        self.stats.record(record);
+        match *record {
+            Record::Ready {
+                pose,
+                fifo_priority,
+            } => {
+                if fifo_priority > 0 {
+                    self.stats.set_sched("fifo");
+                }
+                tracing::info!(?pose, fifo_priority, "holding the pose; taking chunks");
+                self.health.ready();
+            }
+            Record::Event(e) => log_event(&e),
+            Record::ProgramNeeded => self.restart_program(),
+            Record::Reconnected { attempts } => {
+                tracing::info!(
+                    attempts,
+                    "RTDE link back; motion resumes on fresh state and a fresh chunk"
+                );
+            }
+            Record::Tick(_) => {}
+        }
+    }
+
+    /// Sends the servo program again (a protective stop ended it), at most every few seconds.
+    fn restart_program(&mut self) {
+        if self.last_upload.is_some_and(|t| t.elapsed() < UPLOAD_EVERY) {
+            return;
+        }
+        self.last_upload = Some(Instant::now());
+        match robot_program::upload(self.script, IO_TIMEOUT) {
+            Ok(()) => tracing::info!("servo program sent again after the stop was cleared"),
+            Err(e) => tracing::warn!("restarting the servo program: {e}"),
+        }
+    }
+
+    fn report(&mut self, dropped: u64) {
+        self.stats.dropped(dropped);
+        let summary = self.stats.summary();
+        tracing::info!("{summary}");
+        self.health.status(&summary.to_string());
+    }
+}
+
+fn log_event(e: &ServoEvent) {
+    let kind = EventKind::try_from(e.kind);
+    let reason = Reason::try_from(e.reason);
+    let (kind, reason, chunk, value) = (kind.ok(), reason.ok(), e.chunk_id, e.value);
+    match kind {
+        Some(EventKind::Requested | EventKind::Accepted) => {
+            tracing::debug!(?kind, chunk, value, "servo event");
+        }
+        Some(EventKind::Rejected | EventKind::Fault | EventKind::Overrun) => {
+            tracing::warn!(?kind, ?reason, chunk, value, "servo event");
+        }
+        _ => tracing::info!(?kind, ?reason, chunk, value, "servo event"),
+    }
+}

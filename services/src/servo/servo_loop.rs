@@ -1,0 +1,268 @@
+//! The servo thread: real-time setup, start-up, then the 500 Hz loop of DESIGN.md, each tick
+//! `wait -> read -> update -> write -> record`, and the clean stop. After start-up nothing here
+//! allocates, locks, logs or blocks, except on the link-down path (reconnecting with backoff,
+//! while nothing can be commanded anyway) and after the loop.
+
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::time::{Duration, Instant};
+
+use flowrt_runtime::bus::{Bus, Publisher, Subscriber};
+use flowrt_runtime::motion::TcpPose;
+use flowrt_runtime::msg::{
+    ActionChunk, EventKind, InferRequest, Reason, RobotState, ServoEvent, topic,
+};
+use flowrt_runtime::robot_program::ServoMode;
+use flowrt_runtime::rtde::dashboard::Dashboard;
+use flowrt_runtime::rtde::{Backoff, Client};
+use flowrt_runtime::time::{PeriodicTimer, Tick, now_ns, sleep_until_ns};
+use rt_config::{Clock, Config};
+use rtrb::Producer;
+
+use super::ServoError;
+use super::record::{Record, TickTiming};
+use super::startup::{self, Endpoints, IO_TIMEOUT};
+use super::tick::{ServoTick, TickInput};
+
+/// Ticks of `Stop` sent after the arm came to rest on shutdown, so the program runs its `stopj`.
+const STOP_TICKS: u32 = 25;
+/// Longest the shutdown deceleration may take before the program is stopped anyway `[ticks]`.
+const MAX_SHUTDOWN_TICKS: u64 = 2_500;
+/// Robot clock: how often the socket is polled while waiting for the next package `[ns]`.
+const ROBOT_POLL_NS: u64 = 100_000;
+/// Reconnect backoff: first and longest delay.
+const BACKOFF_INITIAL: Duration = Duration::from_millis(100);
+const BACKOFF_MAX: Duration = Duration::from_secs(2);
+
+/// The bus ports of the servo (not `Send`: opened on the servo thread).
+struct Ports {
+    state: Publisher<RobotState>,
+    events: Publisher<ServoEvent>,
+    requests: Publisher<InferRequest>,
+    actions: Subscriber<ActionChunk>,
+}
+
+impl Ports {
+    fn open(bus: &Bus) -> Result<Self, ServoError> {
+        Ok(Self {
+            state: bus.publisher(topic::ROBOT_STATE).create()?,
+            events: bus.publisher(topic::SERVO_EVENTS).create()?,
+            requests: bus.publisher(topic::INFER_REQUEST).create()?,
+            actions: bus.subscriber(topic::ACTIONS).create()?,
+        })
+    }
+}
+
+/// The `read` side of the RTDE link: newest sample, when it came, whether the link lives.
+struct Link {
+    samples: u64,
+    sample_host_ns: u64,
+    /// Closed, broken or silent: reconnect.
+    dead: bool,
+}
+
+impl Link {
+    fn new(client: &Client) -> Self {
+        Self {
+            samples: client.samples(),
+            sample_host_ns: now_ns(),
+            dead: false,
+        }
+    }
+
+    /// Drains the socket without blocking; returns whether a new sample arrived.
+    fn read(&mut self, client: &mut Client, now_ns: u64) -> bool {
+        if client.poll().is_err() {
+            self.dead = true;
+            return false;
+        }
+        let fresh = client.samples() != self.samples;
+        if fresh {
+            self.samples = client.samples();
+            self.sample_host_ns = now_ns;
+        }
+        self.dead = client.is_silent(Instant::now());
+        fresh
+    }
+
+    /// Alive, with a state package of this session to act on.
+    fn up(&self) -> bool {
+        !self.dead && self.samples > 0
+    }
+}
+
+/// What paces the loop: the host's timer, or the robot's packages (checked against the timer's
+/// grid for the latency and missed-period bookkeeping).
+struct Pacer {
+    clock: Clock,
+    timer: PeriodicTimer,
+}
+
+impl Pacer {
+    fn new(clock: Clock, period_ns: u64) -> Self {
+        Self {
+            clock,
+            timer: PeriodicTimer::new(period_ns),
+        }
+    }
+
+    /// Waits for the next tick and reads the link.
+    fn wait(&mut self, client: &mut Client, link: &mut Link) -> Tick {
+        match self.clock {
+            Clock::Local => {
+                let tick = self.timer.wait();
+                link.read(client, tick.woke_ns);
+                tick
+            }
+            Clock::Robot => {
+                // A package, or a period past the deadline (so a silent link is still noticed).
+                let give_up_ns = self.timer.next_deadline_ns() + self.timer.period_ns();
+                loop {
+                    let now = now_ns();
+                    if link.read(client, now) || link.dead || now > give_up_ns {
+                        return self.timer.advance(now);
+                    }
+                    sleep_until_ns(now + ROBOT_POLL_NS);
+                }
+            }
+        }
+    }
+}
+
+/// Hands a record to the logging thread; a full ring drops it and counts the drop.
+struct Recorder {
+    ring: Producer<Record>,
+    dropped: Arc<std::sync::atomic::AtomicU64>,
+}
+
+impl Recorder {
+    fn push(&mut self, record: Record) {
+        if self.ring.push(record).is_err() {
+            self.dropped.fetch_add(1, Ordering::Relaxed);
+        }
+    }
+}
+
+/// Runs the servo thread to its end; returns the SCHED_FIFO priority it ran at (0: none).
+pub(super) fn run(
+    cfg: &Config,
+    ep: Endpoints,
+    stop: &AtomicBool,
+    ring: Producer<Record>,
+    dropped: Arc<std::sync::atomic::AtomicU64>,
+) -> Result<u32, ServoError> {
+    let report = flowrt_runtime::rt::apply(&cfg.rt.servo)?;
+    for warning in &report.warnings {
+        tracing::warn!("running without a real-time guarantee: {warning}");
+    }
+    let mut recorder = Recorder { ring, dropped };
+    let mut client = startup::connect(&ep, &cfg.servo)?;
+    let bus = Bus::builder()
+        .namespace(&cfg.bus.namespace)
+        .name("flowrt-servo")
+        .create()?;
+    let ports = Ports::open(&bus)?;
+    let sample = *client.sample();
+    let pose = TcpPose::from_ur(sample.actual_tcp_pose);
+    let mut tick = ServoTick::new(cfg, pose, sample.program.gripper_width_m)?;
+    let ready = ServoEvent::new(EventKind::Ready, Reason::None, 0, now_ns(), 0.0);
+    publish_event(&ports, &mut recorder, ready);
+    recorder.push(Record::Ready {
+        pose: sample.actual_tcp_pose,
+        fifo_priority: report.fifo_priority,
+    });
+
+    let period_ns = cfg.servo.period_ns();
+    let mut pacer = Pacer::new(cfg.servo.clock, period_ns);
+    let mut link = Link::new(&client);
+    let (mut stop_ticks, mut stopping_since) = (0u32, None);
+    while stop_ticks < STOP_TICKS {
+        let t = pacer.wait(&mut client, &mut link);
+        if t.missed > 0 {
+            let overrun = ServoEvent::new(
+                EventKind::Overrun,
+                Reason::None,
+                0,
+                t.woke_ns,
+                t.missed as f64,
+            );
+            publish_event(&ports, &mut recorder, overrun);
+        }
+        if stop.load(Ordering::Relaxed) && stopping_since.is_none() {
+            tick.begin_stop();
+            stopping_since = Some(tick.ticks());
+        }
+        let chunk = ports.actions.receive().ok().flatten();
+        let out = tick.update(&TickInput {
+            now_ns: t.woke_ns,
+            sample: client.sample(),
+            sample_host_ns: link.sample_host_ns,
+            link_up: link.up(),
+            chunk: chunk.as_deref(),
+        });
+        // write: a refused or dropped command is superseded by the next tick's.
+        if link.up() {
+            let _ = client.send(&out.command);
+        }
+        // A failed publish loses one sample; subscribers see the gap in the stamps.
+        let _ = ports.state.send(out.state);
+        if let Some(request) = out.infer_request {
+            let _ = ports.requests.send(request);
+        }
+        for &event in out.events() {
+            publish_event(&ports, &mut recorder, event);
+        }
+        if out.program_needed {
+            recorder.push(Record::ProgramNeeded);
+        }
+        recorder.push(Record::Tick(TickTiming {
+            deadline_ns: t.deadline_ns,
+            woke_ns: t.woke_ns,
+            done_ns: now_ns(),
+            missed: t.missed,
+        }));
+        if let Some(since) = stopping_since {
+            // Stop mode: at rest after the deceleration, or faulted.
+            let overdue = out.state.seq - since > MAX_SHUTDOWN_TICKS;
+            if out.command.mode == ServoMode::Stop || overdue {
+                stop_ticks += 1;
+            }
+        }
+        if link.dead && stopping_since.is_none() {
+            if !reconnect(&mut client, stop, &mut recorder) {
+                break;
+            }
+            link = Link::new(&client);
+            pacer = Pacer::new(cfg.servo.clock, period_ns);
+        }
+    }
+    let stopped = ServoEvent::new(EventKind::Stopped, Reason::Shutdown, 0, now_ns(), 0.0);
+    publish_event(&ports, &mut recorder, stopped);
+    // The arm is at rest: stop the program, then close the link (dropping the client).
+    let stopped = Dashboard::connect(ep.dashboard, IO_TIMEOUT).and_then(|mut d| d.stop());
+    if let Err(e) = stopped {
+        tracing::warn!("the servo program could not be stopped (it may not run): {e}");
+    }
+    Ok(report.fifo_priority)
+}
+
+fn publish_event(ports: &Ports, recorder: &mut Recorder, event: ServoEvent) {
+    let _ = ports.events.send(event);
+    recorder.push(Record::Event(event));
+}
+
+/// Reconnects with exponential backoff until it works or a stop is asked for; true on success.
+fn reconnect(client: &mut Client, stop: &AtomicBool, recorder: &mut Recorder) -> bool {
+    client.shutdown();
+    let mut backoff = Backoff::new(BACKOFF_INITIAL, BACKOFF_MAX);
+    let mut attempts = 0;
+    while !stop.load(Ordering::Relaxed) {
+        attempts += 1;
+        if client.reconnect().is_ok() {
+            recorder.push(Record::Reconnected { attempts });
+            return true;
+        }
+        std::thread::sleep(backoff.next_delay());
+    }
+    false
+}

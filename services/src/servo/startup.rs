@@ -1,0 +1,113 @@
+//! Start-up, before the servo thread turns real-time: open the RTDE link, start the servo program
+//! and wait until the arm runs it. Blocking calls belong here, not in the loop.
+
+use std::net::{SocketAddr, ToSocketAddrs};
+use std::time::{Duration, Instant};
+
+use flowrt_runtime::robot_program::{self, ProgramState};
+use flowrt_runtime::rtde::modes::RuntimeState;
+use flowrt_runtime::rtde::{Client, ClientConfig, RobotSample};
+use rt_config::Robot;
+
+use super::ServoError;
+
+/// How long the arm may take to run the servo program after it was sent.
+pub const READY_TIMEOUT: Duration = Duration::from_secs(20);
+/// Bound of each blocking setup exchange (connect, upload, dashboard).
+pub const IO_TIMEOUT: Duration = Duration::from_secs(2);
+
+/// The controller's addresses, from `[robot]`.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Endpoints {
+    /// RTDE.
+    pub rtde: SocketAddr,
+    /// Dashboard server.
+    pub dashboard: SocketAddr,
+    /// Where the servo program is sent (secondary interface).
+    pub script: SocketAddr,
+}
+
+impl Endpoints {
+    /// Resolves `robot.host` with each port.
+    pub fn from_config(robot: &Robot) -> Result<Self, ServoError> {
+        let addr = |port: u16| -> Result<SocketAddr, ServoError> {
+            let fail = |reason: String| ServoError::Address {
+                host: robot.host.clone(),
+                port,
+                reason,
+            };
+            (robot.host.as_str(), port)
+                .to_socket_addrs()
+                .map_err(|e| fail(e.to_string()))?
+                .next()
+                .ok_or_else(|| fail("it resolves to no address".into()))
+        };
+        Ok(Self {
+            rtde: addr(robot.rtde_port)?,
+            dashboard: addr(robot.dashboard_port)?,
+            script: addr(robot.script_port)?,
+        })
+    }
+}
+
+/// The RTDE client settings of the servo: the link counts as silent once the robot program's
+/// watchdog would have stopped the arm (`servo.watchdog_ms`); one attempt per reconnect call, so
+/// the loop runs its own backoff and can stop between attempts.
+pub fn client_config(rtde: SocketAddr, servo: &rt_config::Servo) -> ClientConfig {
+    let mut c = ClientConfig::new(rtde);
+    let period_ms = 1e3 / f64::from(servo.rate_hz.max(1));
+    c.silent_periods = (servo.watchdog_ms / period_ms).ceil().max(1.0) as u32;
+    c.connect_timeout = IO_TIMEOUT;
+    c.reply_timeout = IO_TIMEOUT;
+    c.reconnect_attempts = 1;
+    c.backoff_initial = Duration::ZERO;
+    c
+}
+
+/// Whether the newest sample shows the servo program running on an arm that may move.
+pub fn runs_servo_program(s: &RobotSample) -> bool {
+    s.motion_allowed()
+        && RuntimeState::from_code(s.runtime_state) == Some(RuntimeState::Playing)
+        && s.program
+            .state
+            .is_some_and(|p| p != ProgramState::NotRunning)
+}
+
+/// Connects, sends the servo program and waits until the arm runs it.
+pub fn connect(ep: &Endpoints, servo: &rt_config::Servo) -> Result<Client, ServoError> {
+    let mut client = Client::connect(client_config(ep.rtde, servo))?;
+    robot_program::upload(ep.script, IO_TIMEOUT)?;
+    wait_until(
+        &mut client,
+        "the arm to run the servo program",
+        runs_servo_program,
+    )?;
+    Ok(client)
+}
+
+/// Polls the link until `done` holds for a fresh sample, or [`READY_TIMEOUT`] passes.
+pub fn wait_until(
+    client: &mut Client,
+    what: &'static str,
+    done: impl Fn(&RobotSample) -> bool,
+) -> Result<(), ServoError> {
+    let end = Instant::now() + READY_TIMEOUT;
+    let start = client.samples();
+    loop {
+        client.poll()?;
+        if client.samples() > start && done(client.sample()) {
+            return Ok(());
+        }
+        if Instant::now() > end {
+            let s = client.sample();
+            return Err(ServoError::NotReady {
+                what,
+                timeout: READY_TIMEOUT,
+                robot_mode: s.robot_mode,
+                safety_mode: s.safety_mode,
+                runtime_state: s.runtime_state,
+            });
+        }
+        std::thread::sleep(Duration::from_millis(2));
+    }
+}

@@ -1,0 +1,296 @@
+//! One servo tick over plain values, ros2_control style: `read` the newest controller sample into
+//! a [`RobotState`], `update` (faults, scheduler, Ruckig, safety) into a [`ServoCommand`], and
+//! leave the `write` (RTDE, bus) to the loop. No socket here, no allocation after
+//! [`ServoTick::new`].
+
+use flowrt_runtime::motion::{
+    CartesianInterpolator, CartesianTarget, MotionError, MotionLimits, TcpPose,
+};
+use flowrt_runtime::msg::{ActionChunk, EventKind, InferRequest, Reason, RobotState, ServoEvent};
+use flowrt_runtime::robot_program::{ServoCommand, ServoMode};
+use flowrt_runtime::rtde::RobotSample;
+use flowrt_runtime::schedule::{Command, MAX_EVENTS_PER_TICK, ScheduleConfig, Scheduler};
+use rt_config::Config;
+
+use super::safety::{self, Envelope};
+
+/// Most events one tick raises: the scheduler's, plus a fault or its clearing.
+pub const MAX_TICK_EVENTS: usize = MAX_EVENTS_PER_TICK + 2;
+
+/// Commanded speeds below which the interpolator counts as stopped `[m/s]`, `[rad/s]`.
+const STOPPED_M_S: f64 = 1e-6;
+const STOPPED_RAD_S: f64 = 1e-6;
+
+/// What the loop read this tick.
+#[derive(Clone, Copy, Debug)]
+pub struct TickInput<'a> {
+    /// The tick's time (its wake-up) `[ns, CLOCK_MONOTONIC]`.
+    pub now_ns: u64,
+    /// The newest controller sample.
+    pub sample: &'a RobotSample,
+    /// When that sample was received `[ns]`.
+    pub sample_host_ns: u64,
+    /// False while the RTDE link is closed or silent.
+    pub link_up: bool,
+    /// A chunk that arrived since the last tick.
+    pub chunk: Option<&'a ActionChunk>,
+}
+
+/// What the loop writes this tick.
+#[derive(Clone, Debug)]
+pub struct TickOutput {
+    /// Send to the servo program (a `Stop` while faulted).
+    pub command: ServoCommand,
+    /// Publish on `robot/state`.
+    pub state: RobotState,
+    /// Publish on `infer/request`.
+    pub infer_request: Option<InferRequest>,
+    /// The arm is fine but the servo program does not run: start it again.
+    pub program_needed: bool,
+    /// The commanded motion is at rest.
+    pub stopped: bool,
+    events: [ServoEvent; MAX_TICK_EVENTS],
+    n_events: usize,
+}
+
+impl TickOutput {
+    /// Events of this tick, numbered, in order.
+    pub fn events(&self) -> &[ServoEvent] {
+        &self.events[..self.n_events]
+    }
+}
+
+/// The `read` stage: a controller sample as the state the servo publishes.
+pub fn read_state(sample: &RobotSample, host_ns: u64, seq: u64) -> RobotState {
+    RobotState {
+        robot_mode: sample.robot_mode,
+        safety_mode: sample.safety_mode,
+        runtime_state: sample.runtime_state,
+        safety_status_bits: sample.safety_status_bits,
+        seq,
+        host_ns,
+        controller_time_s: sample.timestamp_s,
+        tcp_pose: sample.actual_tcp_pose,
+        tcp_speed: sample.actual_tcp_speed,
+        q: sample.actual_q_rad,
+        qd: sample.actual_qd_rad_s,
+        gripper_width_m: sample.program.gripper_width_m,
+        speed_scaling: sample.speed_scaling,
+        ..RobotState::default()
+    }
+}
+
+/// The servo's state between ticks: scheduler, interpolator, fault latch, counters.
+pub struct ServoTick {
+    sched: Scheduler,
+    interp: CartesianInterpolator,
+    envelope: Envelope,
+    /// Lookahead, gain and watchdog from config; `seq`, mode and target change every tick.
+    command: ServoCommand,
+    ticks: u64,
+    event_seq: u64,
+    fault: Option<Reason>,
+    /// What the arm was told to track last tick (None while faulted).
+    commanded: Option<TcpPose>,
+    gripper_target_m: f64,
+    stopping: bool,
+    out: TickOutput,
+}
+
+impl ServoTick {
+    /// Holds `pose` (the measured TCP pose at start) with the gripper at `gripper_m`.
+    pub fn new(cfg: &Config, pose: TcpPose, gripper_m: f64) -> Result<Self, MotionError> {
+        let s = &cfg.servo;
+        let limits = MotionLimits::from_config(s);
+        let blank = ServoEvent::new(EventKind::Ready, Reason::None, 0, 0, 0.0);
+        let command = ServoCommand {
+            lookahead_time_s: s.lookahead_time_s,
+            gain: s.gain,
+            watchdog_s: s.watchdog_ms * 1e-3,
+            ..ServoCommand::default()
+        };
+        Ok(Self {
+            sched: Scheduler::new(ScheduleConfig::from_config(cfg)),
+            interp: CartesianInterpolator::new(&limits, s.period_ns(), pose)?,
+            envelope: Envelope::from_config(s),
+            command,
+            ticks: 0,
+            event_seq: 0,
+            fault: None,
+            commanded: Some(pose),
+            gripper_target_m: gripper_m,
+            stopping: false,
+            out: TickOutput {
+                command,
+                state: RobotState::default(),
+                infer_request: None,
+                program_needed: false,
+                stopped: true,
+                events: [blank; MAX_TICK_EVENTS],
+                n_events: 0,
+            },
+        })
+    }
+
+    /// From now on decelerate to a stop and take no chunk (SIGTERM).
+    pub fn begin_stop(&mut self) {
+        self.stopping = true;
+    }
+
+    /// The fault that holds the arm, if any.
+    pub fn fault(&self) -> Option<Reason> {
+        self.fault
+    }
+
+    /// Ticks run so far.
+    pub fn ticks(&self) -> u64 {
+        self.ticks
+    }
+
+    /// Numbers and appends an event (a full list drops it: the scheduler's list is bounded too).
+    pub fn push_event(&mut self, mut event: ServoEvent) {
+        let out = &mut self.out;
+        if let Some(slot) = out.events.get_mut(out.n_events) {
+            self.event_seq += 1;
+            event.seq = self.event_seq;
+            *slot = event;
+            out.n_events += 1;
+        }
+    }
+
+    fn event(&mut self, kind: EventKind, reason: Reason, now_ns: u64, value: f64) {
+        let chunk_id = self.out.state.chunk_id;
+        self.push_event(ServoEvent::new(kind, reason, chunk_id, now_ns, value));
+    }
+
+    /// The `update` stage. Allocates nothing.
+    pub fn update(&mut self, input: &TickInput<'_>) -> &TickOutput {
+        self.ticks += 1;
+        self.command.seq = self.command.seq.wrapping_add(1);
+        self.out.n_events = 0;
+        self.out.infer_request = None;
+        self.out.state = read_state(input.sample, input.sample_host_ns, self.ticks);
+        let now_ns = input.now_ns;
+        let state = self.out.state;
+        let measured = TcpPose::from_ur(state.tcp_pose);
+
+        let detected = if input.link_up {
+            safety::controller_fault(&state).or_else(|| {
+                let commanded = self.commanded?;
+                self.envelope
+                    .following_error(&commanded, &measured)
+                    .map(|_| Reason::FollowingError)
+            })
+        } else {
+            Some(Reason::LinkLost)
+        };
+        match (self.fault, detected) {
+            (old, Some(reason)) if old != Some(reason) => self.enter_fault(reason, now_ns),
+            (Some(_), None) if safety::at_rest(&state) => {
+                self.fault = None;
+                self.sched.reset();
+                self.interp.reset(measured);
+                self.event(EventKind::FaultCleared, Reason::None, now_ns, 0.0);
+            }
+            _ => {}
+        }
+        self.out.program_needed =
+            self.fault == Some(Reason::RobotNotRunning) && safety::program_missing(&state);
+
+        if let Some(reason) = self.fault {
+            if let Some(c) = input.chunk {
+                // Motion waits for the fault to clear and a chunk observed after it.
+                self.push_event(ServoEvent::new(
+                    EventKind::Rejected,
+                    reason,
+                    c.chunk_id,
+                    now_ns,
+                    0.0,
+                ));
+            }
+            self.hold_faulted(state.tcp_pose);
+        } else {
+            self.run_motion(input, &state, now_ns);
+        }
+        self.out.command = self.command;
+        let o = &mut self.out;
+        o.state.target_pose = self.command.target;
+        o.state.gripper_target_m = self.command.gripper_target_m;
+        &self.out
+    }
+
+    fn enter_fault(&mut self, reason: Reason, now_ns: u64) {
+        self.fault = Some(reason);
+        self.sched.reset();
+        self.event(EventKind::Fault, reason, now_ns, 0.0);
+    }
+
+    /// Commands nothing that moves; the interpolator rests at the measured pose for the restart.
+    fn hold_faulted(&mut self, measured_ur: [f64; 6]) {
+        let measured = TcpPose::from_ur(measured_ur);
+        if measured.position_m.is_finite() && measured.orientation.is_finite() {
+            self.interp.reset(measured);
+            self.command.target = measured_ur;
+        }
+        self.command.mode = ServoMode::Stop;
+        self.commanded = None;
+        self.out.stopped = true;
+        self.out.state.action_index = u32::MAX;
+    }
+
+    fn run_motion(&mut self, input: &TickInput<'_>, state: &RobotState, now_ns: u64) {
+        let chunk = if self.stopping { None } else { input.chunk };
+        let sched = self.sched.tick(now_ns, state, chunk);
+        self.out.infer_request = sched.infer_request;
+        let command = sched.command;
+        let (events, n) = (sched_events(sched), sched.events().len());
+        for event in &events[..n] {
+            self.push_event(*event);
+        }
+        let mut tracking = false;
+        self.out.state.action_index = u32::MAX;
+        match command {
+            Command::Track(w) if !self.stopping => {
+                self.interp.track(
+                    &CartesianTarget {
+                        pose: w.pose,
+                        twist: w.twist,
+                        due_ns: w.due_ns,
+                    },
+                    now_ns,
+                );
+                self.gripper_target_m = w.gripper_m;
+                self.out.state.chunk_id = w.chunk_id;
+                self.out.state.action_index = w.action_index;
+                tracking = true;
+            }
+            _ => self.interp.stop(),
+        }
+        let step = self.interp.update();
+        if tracking && let Some(value) = self.envelope.outside_workspace(step.pose.position_m) {
+            self.enter_fault(Reason::OutsideWorkspace, now_ns);
+            self.out.events[self.out.n_events - 1].value = value;
+            self.hold_faulted(state.tcp_pose);
+            return;
+        }
+        self.out.stopped = step.twist.linear_m_s.length() < STOPPED_M_S
+            && step.twist.angular_rad_s.length() < STOPPED_RAD_S;
+        // Shutting down and at rest: the program stops servoing (stopj) before it is stopped.
+        self.command.mode = if self.stopping && self.out.stopped {
+            ServoMode::Stop
+        } else {
+            ServoMode::ServoL
+        };
+        self.command.target = step.pose.to_ur();
+        self.command.gripper_target_m = self.gripper_target_m;
+        self.commanded = Some(step.pose);
+    }
+}
+
+/// The scheduler's events, copied out so the tick can number them while the scheduler is borrowed.
+fn sched_events(out: &flowrt_runtime::schedule::TickOutput) -> [ServoEvent; MAX_EVENTS_PER_TICK] {
+    let blank = ServoEvent::new(EventKind::Ready, Reason::None, 0, 0, 0.0);
+    let mut events = [blank; MAX_EVENTS_PER_TICK];
+    events[..out.events().len()].copy_from_slice(out.events());
+    events
+}
