@@ -34,15 +34,15 @@ const FLOW_DEADLINE_MS: f64 = 1500.0;
 /// The services share two cores with the test: one test at a time.
 static SERIAL: Mutex<()> = Mutex::new(());
 
-fn config(dir: &Path, namespace: &str) -> PathBuf {
+fn config(dir: &Path, namespace: &str, trigger: &str) -> PathBuf {
     let path = dir.join("flowrt.toml");
     let text = format!(
         "[bus]\nnamespace = \"{namespace}\"\n\
          [cadence]\naction_dt_ms = {ACTION_DT_MS}\n\
          [cameras.agent]\nwidth = {W}\nheight = {H}\n\
          [cameras.hand]\nwidth = {W}\nheight = {H}\n\
-         [predictor]\npreset = \"tiny\"\ntrigger = \"request\"\n\
-         [policy]\npreset = \"tiny\"\ntrigger = \"request\"\nddim_steps = 4\n\
+         [predictor]\npreset = \"tiny\"\ntrigger = \"{trigger}\"\n\
+         [policy]\npreset = \"tiny\"\ntrigger = \"{trigger}\"\nddim_steps = 4\n\
          flow_deadline_ms = {FLOW_DEADLINE_MS}\non_flow_timeout = \"proceed\"\n"
     );
     std::fs::write(&path, text).unwrap();
@@ -259,10 +259,14 @@ struct Rig {
 
 impl Rig {
     fn start(test: &str) -> Rig {
+        Self::triggered_by(test, "request")
+    }
+
+    fn triggered_by(test: &str, trigger: &str) -> Rig {
         let _serial = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
         let _dir = tempfile::tempdir().unwrap();
         let ns = unique_namespace(test);
-        let cfg = config(_dir.path(), &ns);
+        let cfg = config(_dir.path(), &ns, trigger);
         // The servo side subscribes first: `actions` keeps no history for late joiners.
         let servo = Servo::open(&ns);
         let predictor = Service::start("flowrt-predictor", &cfg);
@@ -473,6 +477,43 @@ fn the_policy_carries_on_through_a_killed_and_restarted_predictor() {
         "only the request without a predictor timed out: {q:?}"
     );
     assert_eq!(q["flows_matched"], 2.0, "{q:?}");
+}
+
+#[test]
+fn continuous_trigger_runs_both_models_back_to_back_on_fresh_frames() {
+    let Rig {
+        _serial,
+        _dir,
+        ns,
+        servo,
+        predictor,
+        policy,
+        ..
+    } = Rig::triggered_by("continuous", "continuous");
+    let world = World::start(&ns);
+    let mut chunks = Vec::new();
+    let end = Instant::now() + Duration::from_secs(3);
+    while Instant::now() < end {
+        while let Some(c) = servo.chunks.receive().unwrap() {
+            chunks.push(*c);
+        }
+        servo.chunks.wait(Duration::from_millis(20)).unwrap();
+    }
+    drop(world);
+    // Let the last frame's flow and chunk finish before stopping.
+    std::thread::sleep(Duration::from_millis(500));
+    let q = policy.stop();
+    predictor.stop();
+    assert!(chunks.len() >= 2, "free-running chunks: {q:?}");
+    for c in &chunks {
+        assert_eq!(c.timing.request_seq, 0, "no request was sent");
+    }
+    assert!(
+        chunks.windows(2).all(|w| w[0].obs_seq < w[1].obs_seq),
+        "each on a newer frame"
+    );
+    assert_eq!(q["requests"], 0.0, "{q:?}");
+    assert_eq!(q["flows_matched"], q["chunks"], "{q:?}");
 }
 
 #[test]

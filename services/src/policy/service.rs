@@ -252,6 +252,9 @@ pub fn run(cfg: &rt_config::Config, mut model: PolicyModel) -> Result<Summary, B
             shutdown::unless_stopping(inputs.flows.wait(IDLE_WAIT.min(left)))?;
             inputs.drain(&model)?;
         };
+        if shutdown::requested() {
+            break;
+        }
         if answered {
             summary.flows_matched += 1;
             let flow_obs = inputs.flow.as_ref().map_or(obs_seq, |f| f.header().obs_seq);
