@@ -3,6 +3,7 @@
 pub mod camera;
 pub mod python;
 pub mod service;
+pub mod servo;
 pub mod ursim;
 
 use std::net::TcpListener;

@@ -1,0 +1,284 @@
+//! Starts the real `flowrt-servo` against the real `flowrt-ursim` on free ports and a unique bus
+//! namespace, records what the servo publishes, and plays a scripted chunk producer.
+
+use crate::ursim::Ursim;
+use crate::{KillOnDrop, command, unique_namespace};
+use flowrt_runtime::bus::{Bus, Publisher, Subscriber};
+use flowrt_runtime::msg::{ActionChunk, EventKind, InferRequest, RobotState, ServoEvent, topic};
+use flowrt_runtime::time::now_ns;
+use std::process::{ExitStatus, Stdio};
+use std::time::{Duration, Instant};
+
+/// One `robot/state` sample and when the servo published it (its tick, to within the tick's work).
+#[derive(Clone, Copy, Debug)]
+pub struct Published {
+    pub state: RobotState,
+    pub publish_ns: u64,
+}
+
+/// A running servo with its simulator and the test's bus ports.
+pub struct Rig {
+    pub sim: Ursim,
+    pub config: rt_config::Config,
+    servo: Option<KillOnDrop>,
+    /// Where the servo writes its run summary at exit (`--summary-json`).
+    pub summary: std::path::PathBuf,
+    _dir: tempfile::TempDir,
+    _bus: Bus,
+    state_sub: Subscriber<RobotState>,
+    event_sub: Subscriber<ServoEvent>,
+    request_sub: Subscriber<InferRequest>,
+    pub actions: Publisher<ActionChunk>,
+    pub states: Vec<Published>,
+    pub events: Vec<ServoEvent>,
+    pub requests: Vec<InferRequest>,
+}
+
+impl Rig {
+    /// Starts the simulator (with `ursim_args`) and the servo, on SCHED_FIFO where permitted (a
+    /// busy 2-core box stalls a normal thread for more than an action period); `cadence` holds
+    /// extra `[cadence]` lines. Returns once the servo published `Ready`.
+    pub fn start(test: &str, cadence: &str, ursim_args: &[&str]) -> Rig {
+        let rt = "priority = 80\nmlock = false\nrequired = false";
+        Self::start_with(test, cadence, rt, ursim_args)
+    }
+
+    /// [`Rig::start`] with `rt_servo` as the `[rt.servo]` lines.
+    pub fn start_with(test: &str, cadence: &str, rt_servo: &str, ursim_args: &[&str]) -> Rig {
+        let sim = Ursim::start(ursim_args);
+        let namespace = unique_namespace(test);
+        // A generous watchdog: a loaded 2-core CI box can stall the simulator for tens of ms.
+        // Limits that let the arm reach an action's pace from rest within one action period.
+        let toml = format!(
+            "[robot]\nrtde_port = {}\ndashboard_port = {}\nscript_port = {}\n\n[bus]\nnamespace = \"{namespace}\"\n\n[servo]\nwatchdog_ms = 200.0\nmax_lin_acc_m_s2 = 3.0\nmax_lin_jerk_m_s3 = 200.0\n\n[cadence]\n{cadence}\n\n[rt.servo]\n{rt_servo}\n",
+            sim.rtde.port(),
+            sim.dashboard.port(),
+            sim.script.port()
+        );
+        let dir = tempfile::tempdir().expect("a temp dir");
+        let path = dir.path().join("flowrt.toml");
+        std::fs::write(&path, &toml).expect("writing the test config");
+        let config = rt_config::Config::from_file(&path).expect("the test config is valid");
+        let bus = Bus::builder()
+            .namespace(&namespace)
+            .name("servo-test")
+            .create()
+            .expect("the test bus");
+        let state_sub = bus
+            .subscriber(topic::ROBOT_STATE)
+            .create()
+            .expect("robot/state");
+        let event_sub = bus
+            .subscriber(topic::SERVO_EVENTS)
+            .create()
+            .expect("servo/events");
+        let request_sub = bus
+            .subscriber(topic::INFER_REQUEST)
+            .create()
+            .expect("infer/request");
+        let actions = bus.publisher(topic::ACTIONS).create().expect("actions");
+        let summary = dir.path().join("summary.json");
+        let servo = command("flowrt-servo")
+            .arg("--config")
+            .arg(&path)
+            .arg("--summary-json")
+            .arg(&summary)
+            .env(
+                "RUST_LOG",
+                std::env::var("RUST_LOG").unwrap_or_else(|_| "warn".into()),
+            )
+            .stdout(Stdio::null())
+            .stderr(Stdio::inherit())
+            .spawn()
+            .expect("flowrt-servo starts");
+        let mut rig = Rig {
+            sim,
+            config,
+            servo: Some(KillOnDrop(servo)),
+            summary,
+            _dir: dir,
+            _bus: bus,
+            state_sub,
+            event_sub,
+            request_sub,
+            actions,
+            states: Vec::new(),
+            events: Vec::new(),
+            requests: Vec::new(),
+        };
+        rig.until(
+            Duration::from_secs(30),
+            "the servo's Ready event",
+            None,
+            |r| r.has(EventKind::Ready),
+        );
+        rig
+    }
+
+    /// Reads everything the servo published since the last call.
+    pub fn pump(&mut self) {
+        while let Ok(Some(s)) = self.state_sub.receive() {
+            self.states.push(Published {
+                state: *s,
+                publish_ns: s.stamp().publish_ns,
+            });
+        }
+        while let Ok(Some(e)) = self.event_sub.receive() {
+            self.events.push(*e);
+        }
+        while let Ok(Some(r)) = self.request_sub.receive() {
+            self.requests.push(*r);
+        }
+    }
+
+    /// Pumps (and lets `producer` answer) until `done` holds; panics after `limit`, naming `what`.
+    pub fn until(
+        &mut self,
+        limit: Duration,
+        what: &str,
+        mut producer: Option<&mut Producer>,
+        done: impl Fn(&Rig) -> bool,
+    ) {
+        let end = Instant::now() + limit;
+        loop {
+            self.pump();
+            if let Some(p) = producer.as_deref_mut() {
+                p.step(self);
+            }
+            if done(self) {
+                return;
+            }
+            assert!(
+                Instant::now() < end,
+                "{what} did not happen within {limit:?}; events: {:?}",
+                self.kinds()
+            );
+            std::thread::sleep(Duration::from_millis(1));
+        }
+    }
+
+    /// Pumps (and lets `producer` answer) for `d`.
+    pub fn run_for(&mut self, d: Duration, producer: Option<&mut Producer>) {
+        let end = Instant::now() + d;
+        self.until(d + Duration::from_secs(1), "the run", producer, |_| {
+            Instant::now() >= end
+        });
+    }
+
+    /// Event kinds so far, in order (Requested and Accepted left out: they are many).
+    pub fn kinds(&self) -> Vec<EventKind> {
+        self.events
+            .iter()
+            .filter_map(|e| EventKind::try_from(e.kind).ok())
+            .filter(|k| !matches!(k, EventKind::Requested | EventKind::Accepted))
+            .collect()
+    }
+
+    /// Whether an event of `kind` was published.
+    pub fn has(&self, kind: EventKind) -> bool {
+        self.events.iter().any(|e| e.kind == kind.code())
+    }
+
+    /// The events of `kind`.
+    pub fn of(&self, kind: EventKind) -> Vec<ServoEvent> {
+        self.events
+            .iter()
+            .filter(|e| e.kind == kind.code())
+            .copied()
+            .collect()
+    }
+
+    /// The newest state.
+    pub fn newest(&self) -> RobotState {
+        self.states.last().expect("a robot/state sample").state
+    }
+
+    /// SIGTERM, then waits for the exit (killing it after 15 s).
+    pub fn stop(&mut self) -> ExitStatus {
+        let mut servo = self.servo.take().expect("the servo runs");
+        // SAFETY: kill(2) on the pid of a child this rig started and has not reaped.
+        unsafe { libc::kill(servo.0.id() as libc::pid_t, libc::SIGTERM) };
+        let end = Instant::now() + Duration::from_secs(15);
+        loop {
+            self.pump();
+            if let Some(status) = servo.0.try_wait().expect("waiting for the servo") {
+                return status;
+            }
+            assert!(Instant::now() < end, "flowrt-servo did not exit on SIGTERM");
+            std::thread::sleep(Duration::from_millis(5));
+        }
+    }
+}
+
+/// A scripted policy: answers each inference request after `latency`, with a chunk of `len`
+/// copies of `action` observed at the newest state it had when the request came.
+pub struct Producer {
+    pub latency: Duration,
+    pub action: [f64; 7],
+    pub len: usize,
+    pub answering: bool,
+    next_id: u64,
+    seen_requests: usize,
+    in_flight: Vec<(Instant, ActionChunk)>,
+    /// Every chunk published, in order.
+    pub sent: Vec<ActionChunk>,
+}
+
+impl Producer {
+    /// Answers after `latency` with `h_a = 16` copies of `action`.
+    pub fn new(latency: Duration, action: [f64; 7]) -> Self {
+        Self {
+            latency,
+            action,
+            len: 16,
+            answering: true,
+            next_id: 1,
+            seen_requests: 0,
+            in_flight: Vec::new(),
+            sent: Vec::new(),
+        }
+    }
+
+    /// A chunk of `self.len` copies of `action`, observed at `t_obs_ns`, with the next id.
+    pub fn chunk(&mut self, t_obs_ns: u64, dt_ns: u64, action: [f64; 7]) -> ActionChunk {
+        let mut c = ActionChunk {
+            chunk_id: self.next_id,
+            t_obs_ns,
+            dt_ns,
+            ..ActionChunk::default()
+        };
+        self.next_id += 1;
+        for _ in 0..self.len {
+            c.push(action).expect("len is within MAX_ACTIONS");
+        }
+        c
+    }
+
+    /// Publishes `c` now.
+    pub fn publish(&mut self, rig: &Rig, c: ActionChunk) {
+        let mut c = c;
+        c.timing.end_ns = now_ns();
+        rig.actions.send(c).expect("publishing a chunk");
+        self.sent.push(c);
+    }
+
+    /// Takes new requests and publishes the answers that are due.
+    pub fn step(&mut self, rig: &Rig) {
+        let dt_ns = rig.config.cadence.action_dt_ns();
+        while self.seen_requests < rig.requests.len() {
+            let request = rig.requests[self.seen_requests];
+            self.seen_requests += 1;
+            if !self.answering || rig.states.is_empty() {
+                continue;
+            }
+            let mut c = self.chunk(rig.newest().host_ns, dt_ns, self.action);
+            c.timing.request_seq = request.seq;
+            self.in_flight.push((Instant::now() + self.latency, c));
+        }
+        let now = Instant::now();
+        while let Some(i) = self.in_flight.iter().position(|(at, _)| *at <= now) {
+            let (_, c) = self.in_flight.remove(i);
+            self.publish(rig, c);
+        }
+    }
+}
