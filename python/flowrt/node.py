@@ -63,7 +63,7 @@ class PolicyNode:
     def _pump(self):
         while (f := self._agent.receive()) is not None:
             self._window.append(f)
-            while len(self._window) > self.h_o:
+            while len(self._window) > self.h_o + 1:
                 self._window.popleft().release()
         newest = self._hand.latest()
         if newest is not None:
@@ -89,9 +89,15 @@ class PolicyNode:
         return request
 
     def observe(self) -> Observation:
-        """The newest h_o agent frames (oldest first), the newest hand frame and robot state."""
+        """The newest h_o agent frames (oldest first), the newest hand frame and robot state.
+
+        Only frames captured at or before the newest robot state count: the servo anchors a chunk
+        at the state it recorded at `t_obs`, and rejects one observed after its newest state
+        (NoStateAtObs), which a fast node would otherwise hit.
+        """
         self._pump()
-        frames = list(self._window)
+        covered = [f for f in self._window if self.state is None or f.header.capture_ns <= self.state.host_ns]
+        frames = covered[-self.h_o :]
         agent = [frame_array(f.header, f.payload) for f in frames]
         hand = frame_array(self._hand_frame.header, self._hand_frame.payload) if self._hand_frame else None
         newest = frames[-1].header if frames else None

@@ -32,7 +32,9 @@ use serde::Serialize;
 pub use cadence::{Cadence, Mode};
 pub use cameras::{Backend, Camera, Cameras, Scenario, World};
 pub use error::{ConfigErrors, Problem};
-pub use models::{FlowOutput, FlowTimeout, ModelCommon, Policy, Predictor, Preset, Trigger};
+pub use models::{
+    FlowOutput, FlowTimeout, ModelCommon, Policy, PolicyBackend, Predictor, Preset, Trigger,
+};
 pub use reader::{Choice, Reader, Section};
 pub use robot::{ActionFrame, Gripper, Model, Robot, RobotKind, Rotation};
 pub use rt::{Bus, Compression, Recorder, Rt, RtService};

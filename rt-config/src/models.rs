@@ -66,6 +66,23 @@ impl Choice for FlowTimeout {
     ];
 }
 
+/// Which process answers the servo's inference requests.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "lowercase")]
+pub enum PolicyBackend {
+    /// flowrt-policy, started by `flowrt up`.
+    Rust,
+    /// A node of the user's own on the bus (e.g. python/examples/policy_node.py); `flowrt up`
+    /// does not start flowrt-policy.
+    External,
+}
+impl Choice for PolicyBackend {
+    const CHOICES: &'static [(&'static str, Self)] = &[
+        ("rust", PolicyBackend::Rust),
+        ("external", PolicyBackend::External),
+    ];
+}
+
 /// Settings both models share.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct ModelCommon {
@@ -148,6 +165,8 @@ impl Section for Predictor {
 /// `[policy]`: the flow-conditioned diffusion policy pi_g.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct Policy {
+    /// Who runs the policy: flowrt-policy, or an external (Python) node.
+    pub backend: PolicyBackend,
     /// Shared model settings.
     #[serde(flatten)]
     pub model: ModelCommon,
@@ -162,6 +181,7 @@ pub struct Policy {
 impl Section for Policy {
     fn read(r: &mut Reader<'_>) -> Self {
         Self {
+            backend: r.choice("backend", PolicyBackend::Rust),
             model: ModelCommon::read(r, 1),
             ddim_steps: r.uint("ddim_steps", 10, 1..=100) as u32,
             flow_deadline_ms: r.float("flow_deadline_ms", 200.0, 0.0..=10_000.0),

@@ -1,7 +1,7 @@
 //! One test per rule: each feeds a file that breaks exactly that rule and checks the error names
 //! the key (and the other key of a contradiction).
 
-use crate::{Config, ConfigErrors, Mode, RobotKind};
+use crate::{Config, ConfigErrors, Mode, PolicyBackend, RobotKind};
 
 fn load(text: &str) -> Result<Config, ConfigErrors> {
     Config::from_toml_str(text, "test.toml")
@@ -297,4 +297,16 @@ fn world_home_pose_defaults_to_pointing_down_and_must_be_three_numbers() {
     assert_eq!(e.problems[0].key, "world.home_tcp_m");
     let e = errors("[world]\nhome_rotation_vector_rad = [9.0, 0.0, 0.0]\n");
     assert_eq!(e.problems[0].key, "world.home_rotation_vector_rad");
+}
+
+#[test]
+fn policy_backend_defaults_to_rust_and_takes_external() {
+    assert_eq!(load("").unwrap().policy.backend, PolicyBackend::Rust);
+    let cfg = load("[policy]\nbackend = \"external\"\n").unwrap();
+    assert_eq!(cfg.policy.backend, PolicyBackend::External);
+    let e = errors("[policy]\nbackend = \"torch\"\n").to_string();
+    assert!(
+        e.contains("policy.backend") && e.contains("\"external\""),
+        "{e}"
+    );
 }
