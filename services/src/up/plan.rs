@@ -105,6 +105,13 @@ mod tests {
     }
 
     #[test]
+    fn an_external_policy_backend_starts_no_flowrt_policy() {
+        let cfg = Config::from_toml_str("[policy]\nbackend = \"external\"\n", "t.toml").unwrap();
+        let plan = Plan::for_config(&cfg);
+        assert!(plan.services.iter().all(|s| s.binary != "flowrt-policy"));
+    }
+
+    #[test]
     fn missing_binaries_are_listed() {
         let plan = Plan::for_config(&Config::embedded());
         let missing = plan.binaries(Path::new("/nonexistent")).unwrap_err();
