@@ -28,6 +28,10 @@
 //! ```
 //!
 //! iceoryx2 ports are not `Send`: create them on the thread that uses them.
+//!
+//! Real-time use: receiving allocates nothing, but every send does (iceoryx2 0.10 allocates a
+//! small shared state per loaned sample; `runtime/tests/bus_alloc.rs` pins both). A real-time
+//! thread hands what it publishes to a normal thread through an `rtrb` ring.
 
 mod error;
 mod header;
