@@ -41,11 +41,15 @@ pub fn configure() -> Result<rt_config::Config, StartError> {
 
 /// The one place a service says it is ready, after its model is warmed up and its ports are
 /// open: prints `SERVICE ready` on stdout (flushed; tests wait for it) and logs it. systemd's
-/// notify goes here too.
-pub fn ready(service: &str) {
+/// notify (READY=1) goes out here too, and the returned handle pets the watchdog.
+pub fn ready(service: &str) -> flowrt_runtime::health::Health {
     tracing::info!(service, "ready");
+    // systemd (Type=notify) and `flowrt up` wait for this; the caller pets the watchdog.
+    let health = flowrt_runtime::health::Health::from_env();
+    health.ready();
     let mut out = std::io::stdout().lock();
     // A closed stdout (a service under systemd without a terminal) must not stop the service.
     let _ = writeln!(out, "{service} ready");
     let _ = out.flush();
+    health
 }

@@ -209,9 +209,10 @@ pub fn run(cfg: &rt_config::Config, mut model: PolicyModel) -> Result<Summary, B
     let mut summary = Summary::default();
     let mut last_obs_seq = 0;
     let mut flow_values = Vec::new();
-    ready("flowrt-policy");
+    let mut health = ready("flowrt-policy");
 
     while !shutdown::requested() {
+        health.watchdog();
         inputs.drain(&model)?;
         latency.maybe_report(now_ns());
         let newest = inputs.agent_window.newest().map(|f| f.header().seq);

@@ -92,9 +92,10 @@ pub fn run(cfg: &rt_config::Config, mut model: FlowModel) -> Result<Summary, Bus
     let mut frame_skips = Skips::new("agent frame");
     let mut request_skips = Skips::new("inference request");
     let (mut failed, mut last_obs_seq) = (0, 0);
-    ready("flowrt-predictor");
+    let mut health = ready("flowrt-predictor");
 
     while !shutdown::requested() {
+        health.watchdog();
         while let Some(frame) = frames.receive()? {
             match model.check_frame(frame.header(), frame.payload().len()) {
                 Ok(()) => window.push(frame),

@@ -3,7 +3,7 @@
 use std::path::{Path, PathBuf};
 use std::time::Duration;
 
-use rt_config::{Config, RobotKind};
+use rt_config::{Config, PolicyBackend, RobotKind};
 
 /// One service of a deployment.
 #[derive(Debug, Clone, PartialEq)]
@@ -47,7 +47,12 @@ fn needed(cfg: &Config) -> Vec<ServiceSpec> {
     if cfg.robot.kind == RobotKind::Sim {
         services.push(spec("ursim", "flowrt-ursim", 10, false));
     }
+    services.push(spec("servo", "flowrt-servo", 30, true));
     services.push(spec("camera", "flowrt-camera", 30, false));
+    services.push(spec("predictor", "flowrt-predictor", 120, false));
+    if cfg.policy.backend == PolicyBackend::Rust {
+        services.push(spec("policy", "flowrt-policy", 120, false));
+    }
     if cfg.recorder.enabled {
         services.push(spec("recorder", "flowrt-recorder", 10, false));
     }
