@@ -1,12 +1,14 @@
 //! flowrt-servo: the 500 Hz hard-real-time servo that owns the robot link.
 //!
-//! Two threads. The servo thread ([`servo_loop`]) applies `[rt.servo]` (mlockall, SCHED_FIFO,
+//! Three threads. The servo thread ([`servo_loop`]) applies `[rt.servo]` (mlockall, SCHED_FIFO,
 //! affinity), connects, starts the servo program, holds the measured pose, then runs one
 //! [`ServoTick`] per period: wait for the absolute deadline (or the robot's next package) -> read
-//! the newest RTDE state -> scheduler, Ruckig, safety -> send the command, publish `robot/state`,
-//! `servo/events`, `infer/request`. It hands [`Record`]s to the calling thread through an `rtrb`
-//! ring; that thread logs, keeps the [`Stats`] histograms, reports health (ready, status,
-//! watchdog) and restarts the servo program after a cleared protective stop.
+//! the newest RTDE state -> scheduler, Ruckig, safety -> send the command, queue `robot/state`,
+//! `servo/events`, `infer/request` for the bus. Publishing allocates in iceoryx2 0.10, so a
+//! normal thread ([`outbox`]) publishes what the servo thread queues in an `rtrb` ring. The
+//! servo thread also hands [`Record`]s to the calling thread through another ring; that thread
+//! logs, keeps the [`Stats`] histograms, reports health (ready, status, watchdog) and restarts
+//! the servo program after a cleared protective stop.
 //!
 //! The tick itself is a function over plain values, so it runs without sockets:
 //!
@@ -32,6 +34,7 @@
 
 mod error;
 mod monitor;
+mod outbox;
 mod record;
 mod safety;
 mod servo_loop;

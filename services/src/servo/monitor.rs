@@ -14,7 +14,7 @@ use rtrb::RingBuffer;
 use super::record::{RING_CAPACITY, Record};
 use super::startup::{Endpoints, IO_TIMEOUT};
 use super::stats::{Stats, Summary};
-use super::{ServoError, servo_loop};
+use super::{ServoError, outbox, servo_loop};
 
 /// How often the summary is logged and the health status updated.
 const SUMMARY_EVERY: Duration = Duration::from_secs(1);
@@ -31,9 +31,24 @@ pub fn run(cfg: &Config, stop: Arc<AtomicBool>) -> Result<Summary, ServoError> {
     let dropped = Arc::new(AtomicU64::new(0));
     let thread_cfg = cfg.clone();
     let (thread_stop, thread_dropped) = (Arc::clone(&stop), Arc::clone(&dropped));
+    let bus_done = Arc::new(AtomicBool::new(false));
+    let (outbox, bus_thread) = outbox::start(cfg.bus.namespace.clone(), Arc::clone(&bus_done))
+        .map_err(|source| ServoError::Spawn {
+            what: "bus publisher",
+            source,
+        })?;
     let servo = std::thread::Builder::new()
         .name("flowrt-servo".into())
-        .spawn(move || servo_loop::run(&thread_cfg, ep, &thread_stop, producer, thread_dropped))
+        .spawn(move || {
+            servo_loop::run(
+                &thread_cfg,
+                ep,
+                &thread_stop,
+                producer,
+                thread_dropped,
+                outbox,
+            )
+        })
         .map_err(|source| ServoError::Spawn {
             what: "servo",
             source,
@@ -62,6 +77,9 @@ pub fn run(cfg: &Config, stop: Arc<AtomicBool>) -> Result<Summary, ServoError> {
     }
     monitor.health.stopping();
     let result = servo.join().map_err(|_| ServoError::Panicked)?;
+    // The servo thread is gone: let the publisher drain what it left and end.
+    bus_done.store(true, Ordering::Release);
+    bus_thread.join().map_err(|_| ServoError::Panicked)??;
     monitor.stats.dropped(dropped.swap(0, Ordering::Relaxed));
     let summary = monitor.stats.summary();
     tracing::info!("servo stopped: {summary}");

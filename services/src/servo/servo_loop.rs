@@ -7,11 +7,9 @@ use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant};
 
-use flowrt_runtime::bus::{Bus, Publisher, Subscriber};
+use flowrt_runtime::bus::{Bus, Subscriber};
 use flowrt_runtime::motion::TcpPose;
-use flowrt_runtime::msg::{
-    ActionChunk, EventKind, InferRequest, Reason, RobotState, ServoEvent, topic,
-};
+use flowrt_runtime::msg::{ActionChunk, EventKind, Reason, ServoEvent, topic};
 use flowrt_runtime::robot_program::ServoMode;
 use flowrt_runtime::rtde::dashboard::Dashboard;
 use flowrt_runtime::rtde::{Backoff, Client};
@@ -20,6 +18,7 @@ use rt_config::{Clock, Config};
 use rtrb::Producer;
 
 use super::ServoError;
+use super::outbox::{Outbound, Outbox};
 use super::record::{Record, TickTiming};
 use super::startup::{self, Endpoints, IO_TIMEOUT};
 use super::tick::{ServoTick, TickInput};
@@ -34,21 +33,18 @@ const ROBOT_POLL_NS: u64 = 100_000;
 const BACKOFF_INITIAL: Duration = Duration::from_millis(100);
 const BACKOFF_MAX: Duration = Duration::from_secs(2);
 
-/// The bus ports of the servo (not `Send`: opened on the servo thread).
+/// The bus ports of the servo thread (not `Send`: opened on the servo thread). It only receives
+/// here (allocation-free); what it publishes goes through the [`Outbox`].
 struct Ports {
-    state: Publisher<RobotState>,
-    events: Publisher<ServoEvent>,
-    requests: Publisher<InferRequest>,
     actions: Subscriber<ActionChunk>,
+    outbox: Outbox,
 }
 
 impl Ports {
-    fn open(bus: &Bus) -> Result<Self, ServoError> {
+    fn open(bus: &Bus, outbox: Outbox) -> Result<Self, ServoError> {
         Ok(Self {
-            state: bus.publisher(topic::ROBOT_STATE).create()?,
-            events: bus.publisher(topic::SERVO_EVENTS).create()?,
-            requests: bus.publisher(topic::INFER_REQUEST).create()?,
             actions: bus.subscriber(topic::ACTIONS).create()?,
+            outbox,
         })
     }
 }
@@ -150,6 +146,7 @@ pub(super) fn run(
     stop: &AtomicBool,
     ring: Producer<Record>,
     dropped: Arc<std::sync::atomic::AtomicU64>,
+    outbox: Outbox,
 ) -> Result<u32, ServoError> {
     let report = flowrt_runtime::rt::apply(&cfg.rt.servo)?;
     for warning in &report.warnings {
@@ -161,12 +158,12 @@ pub(super) fn run(
         .namespace(&cfg.bus.namespace)
         .name("flowrt-servo")
         .create()?;
-    let ports = Ports::open(&bus)?;
+    let mut ports = Ports::open(&bus, outbox)?;
     let sample = *client.sample();
     let pose = TcpPose::from_ur(sample.actual_tcp_pose);
     let mut tick = ServoTick::new(cfg, pose, sample.program.gripper_width_m)?;
     let ready = ServoEvent::new(EventKind::Ready, Reason::None, 0, now_ns(), 0.0);
-    publish_event(&ports, &mut recorder, ready);
+    publish_event(&mut ports, &mut recorder, ready);
     recorder.push(Record::Ready {
         pose: sample.actual_tcp_pose,
         fifo_priority: report.fifo_priority,
@@ -186,7 +183,7 @@ pub(super) fn run(
                 t.woke_ns,
                 t.missed as f64,
             );
-            publish_event(&ports, &mut recorder, overrun);
+            publish_event(&mut ports, &mut recorder, overrun);
         }
         if stop.load(Ordering::Relaxed) && stopping_since.is_none() {
             tick.begin_stop();
@@ -204,13 +201,12 @@ pub(super) fn run(
         if link.up() {
             let _ = client.send(&out.command);
         }
-        // A failed publish loses one sample; subscribers see the gap in the stamps.
-        let _ = ports.state.send(out.state);
+        ports.outbox.push(Outbound::State(out.state));
         if let Some(request) = out.infer_request {
-            let _ = ports.requests.send(request);
+            ports.outbox.push(Outbound::Request(request));
         }
         for &event in out.events() {
-            publish_event(&ports, &mut recorder, event);
+            publish_event(&mut ports, &mut recorder, event);
         }
         if out.program_needed {
             recorder.push(Record::ProgramNeeded);
@@ -237,7 +233,7 @@ pub(super) fn run(
         }
     }
     let stopped = ServoEvent::new(EventKind::Stopped, Reason::Shutdown, 0, now_ns(), 0.0);
-    publish_event(&ports, &mut recorder, stopped);
+    publish_event(&mut ports, &mut recorder, stopped);
     // The arm is at rest: stop the program, then close the link (dropping the client).
     let stopped = Dashboard::connect(ep.dashboard, IO_TIMEOUT).and_then(|mut d| d.stop());
     if let Err(e) = stopped {
@@ -246,8 +242,8 @@ pub(super) fn run(
     Ok(report.fifo_priority)
 }
 
-fn publish_event(ports: &Ports, recorder: &mut Recorder, event: ServoEvent) {
-    let _ = ports.events.send(event);
+fn publish_event(ports: &mut Ports, recorder: &mut Recorder, event: ServoEvent) {
+    ports.outbox.push(Outbound::Event(event));
     recorder.push(Record::Event(event));
 }
 
