@@ -30,7 +30,10 @@ pub struct Health {
 impl Health {
     /// Reads `$WATCHDOG_USEC` (set by systemd's `WatchdogSec=` or by `flowrt up`).
     pub fn from_env() -> Self {
-        Self { watchdog_period: sd_notify::watchdog_enabled(), last_ping: None }
+        Self {
+            watchdog_period: sd_notify::watchdog_enabled(),
+            last_ping: None,
+        }
     }
 
     /// The watchdog period the manager expects, if any.
@@ -50,9 +53,14 @@ impl Health {
 
     /// Pets the watchdog, at most every half period (a no-op without a watchdog).
     pub fn watchdog(&mut self) {
-        let Some(period) = self.watchdog_period else { return };
+        let Some(period) = self.watchdog_period else {
+            return;
+        };
         let now = Instant::now();
-        if self.last_ping.is_none_or(|t| now.duration_since(t) >= period / 2) {
+        if self
+            .last_ping
+            .is_none_or(|t| now.duration_since(t) >= period / 2)
+        {
             self.last_ping = Some(now);
             send(&[NotifyState::Watchdog]);
         }

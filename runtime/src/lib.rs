@@ -5,11 +5,11 @@
 pub mod alloc;
 pub mod bus;
 pub mod health;
-pub mod msg;
-pub mod rt;
-pub mod time;
 pub mod kinematics;
-pub mod rtde;
-pub mod robot_program;
 pub mod motion;
+pub mod msg;
+pub mod robot_program;
+pub mod rt;
+pub mod rtde;
 pub mod schedule;
+pub mod time;

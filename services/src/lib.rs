@@ -6,5 +6,5 @@ pub mod policy;
 pub mod predictor;
 pub mod recorder;
 pub mod servo;
-pub mod ursim;
 pub mod up;
+pub mod ursim;

@@ -59,5 +59,9 @@ pub fn command(name: &str) -> std::process::Command {
 pub fn unique_namespace(test: &str) -> String {
     use std::sync::atomic::{AtomicU32, Ordering};
     static N: AtomicU32 = AtomicU32::new(0);
-    format!("t{}_{}_{test}", std::process::id(), N.fetch_add(1, Ordering::Relaxed))
+    format!(
+        "t{}_{}_{test}",
+        std::process::id(),
+        N.fetch_add(1, Ordering::Relaxed)
+    )
 }
