@@ -214,9 +214,14 @@ use std::fmt::Debug;
 
 /// Sleeps on a topic's event until a publisher notifies or `timeout` passes; true when notified.
 fn wait_on(
-    listener: &iceoryx2::port::listener::Listener<ipc::Service>,
+    listener: &Option<iceoryx2::port::listener::Listener<ipc::Service>>,
     timeout: Duration,
 ) -> Result<bool, BusError> {
+    let Some(listener) = listener else {
+        // A topic without wake-ups (see `msg::topic`): sleep the whole timeout.
+        std::thread::sleep(timeout);
+        return Ok(false);
+    };
     listener
         .timed_wait(|_| {}, timeout)
         .map(|n| n > 0)

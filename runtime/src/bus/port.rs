@@ -241,13 +241,7 @@ impl<T: Message> Subscriber<T> {
     /// Sleeps until a publisher notifies or `timeout` passes; true when notified. Topics that
     /// do not notify (see `msg::topic`) sleep the whole timeout: poll those instead.
     pub fn wait(&self, timeout: Duration) -> Result<bool, BusError> {
-        match &self.listener {
-            Some(l) => wait_on(l, timeout),
-            None => {
-                std::thread::sleep(timeout);
-                Ok(false)
-            }
-        }
+        wait_on(&self.listener, timeout)
     }
 
     /// Samples lost so far (overwritten in the queue before they were read).

@@ -235,13 +235,7 @@ impl<H: Header> SliceSubscriber<H> {
 
     /// Sleeps until a publisher notifies or `timeout` passes; true when notified.
     pub fn wait(&self, timeout: Duration) -> Result<bool, BusError> {
-        match &self.listener {
-            Some(l) => wait_on(l, timeout),
-            None => {
-                std::thread::sleep(timeout);
-                Ok(false)
-            }
-        }
+        wait_on(&self.listener, timeout)
     }
 
     /// Samples lost so far.
