@@ -23,6 +23,10 @@ pub struct Ursim {
     pub powered_off: bool,
     /// How fast the simulated gripper opens and closes, m/s.
     pub gripper_speed_m_s: f64,
+    /// Primary interface port (30001; 0 picks a free one, so several simulators share a host).
+    pub primary_port: u16,
+    /// Real-time interface port (30003; 0 picks a free one).
+    pub realtime_port: u16,
 }
 
 impl Ursim {
@@ -69,6 +73,8 @@ impl Section for Ursim {
             unlock_delay_s: r.float("unlock_delay_s", 5.0, 0.0..=60.0),
             powered_off: r.boolean("powered_off", false),
             gripper_speed_m_s: r.float("gripper_speed_m_s", 0.1, 1e-3..=1.0),
+            primary_port: r.uint("primary_port", 30001, 0..=65535) as u16,
+            realtime_port: r.uint("realtime_port", 30003, 0..=65535) as u16,
         }
     }
 }

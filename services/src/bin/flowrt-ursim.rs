@@ -41,10 +41,12 @@ struct Cli {
     /// Secondary interface, where flowrt uploads its servo program.
     #[arg(long)]
     script_port: Option<u16>,
-    #[arg(long, default_value_t = 30001)]
-    primary_port: u16,
-    #[arg(long, default_value_t = 30003)]
-    realtime_port: u16,
+    /// Primary interface (default: ursim.primary_port, 30001).
+    #[arg(long)]
+    primary_port: Option<u16>,
+    /// Real-time interface (default: ursim.realtime_port, 30003).
+    #[arg(long)]
+    realtime_port: Option<u16>,
     /// Fault-injection control channel (off unless given).
     #[arg(long)]
     control_port: Option<u16>,
@@ -153,8 +155,8 @@ fn main() -> Result<()> {
         dashboard: cli.dashboard_port.unwrap_or(robot.dashboard_port),
         script: vec![
             cli.script_port.unwrap_or(robot.script_port),
-            cli.primary_port,
-            cli.realtime_port,
+            cli.primary_port.unwrap_or(ursim.primary_port),
+            cli.realtime_port.unwrap_or(ursim.realtime_port),
         ],
         control: cli.control_port,
     };
