@@ -75,7 +75,13 @@ impl Supervisor {
 
     /// Starts every service in order, supervises until the time is up or a signal arrives, and
     /// stops them in order.
-    pub fn run(mut self) -> anyhow::Result<Outcome> {
+    pub fn run(self) -> anyhow::Result<Outcome> {
+        self.run_signalling(&AtomicBool::new(false))
+    }
+
+    /// [`Supervisor::run`], setting `ready` once every service has reported ready, so a caller
+    /// in another thread (`flowrt eval`) knows when the deployment is complete.
+    pub fn run_signalling(mut self, ready: &AtomicBool) -> anyhow::Result<Outcome> {
         let started = Instant::now();
         let deadline = self.options.duration.map(|d| started + d);
         for i in 0..self.children.len() {
@@ -84,6 +90,7 @@ impl Supervisor {
                 break;
             }
         }
+        ready.store(!self.stop_requested(deadline), Ordering::Release);
         let mut last_line = Instant::now();
         while !self.stop_requested(deadline) {
             self.supervise_once();
