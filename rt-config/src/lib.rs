@@ -139,7 +139,15 @@ impl Config {
                 message: format!("cannot read the configuration file: {e}"),
             }],
         })?;
-        Self::from_toml_str(&text, &origin)
+        let dir = path.parent().unwrap_or(Path::new(""));
+        Self::from_toml_str(&text, &origin).map(|cfg| cfg.with_weights_relative_to(dir))
+    }
+
+    /// Relative weights paths taken relative to `dir` (see [`ModelCommon::weights`]).
+    fn with_weights_relative_to(mut self, dir: &Path) -> Self {
+        self.predictor.model.resolve_weights(dir);
+        self.policy.model.resolve_weights(dir);
+        self
     }
 
     /// The embedded default deployment ([`EMBEDDED_DEFAULT`]).
@@ -147,6 +155,7 @@ impl Config {
         // The file is part of this crate and a unit test checks it; a failure is a build defect.
         Self::from_toml_str(EMBEDDED_DEFAULT, "<embedded default>")
             .unwrap_or_else(|e| panic!("the embedded default configuration is invalid: {e}"))
+            .with_weights_relative_to(Path::new(concat!(env!("CARGO_MANIFEST_DIR"), "/../config")))
     }
 
     /// The file at `path`, or the embedded default when `path` is None.

@@ -88,7 +88,9 @@ impl Choice for PolicyBackend {
 pub struct ModelCommon {
     /// Size preset.
     pub preset: Preset,
-    /// A safetensors file, or "random" for a seeded random initialisation.
+    /// A safetensors file, or "random" for a seeded random initialisation. A relative path is
+    /// relative to the directory of the file that names it (the embedded default's is `config/`
+    /// of the source tree flowrt was built from), so a configuration works from any directory.
     pub weights: String,
     /// Seed of the random initialisation and of sampling.
     pub seed: u64,
@@ -124,6 +126,13 @@ impl ModelCommon {
     /// Whether the weights are a seeded random initialisation rather than a file.
     pub fn random_weights(&self) -> bool {
         self.weights == "random"
+    }
+
+    /// Makes a relative weights path relative to `dir` instead of the working directory.
+    pub(crate) fn resolve_weights(&mut self, dir: &std::path::Path) {
+        if !self.random_weights() && std::path::Path::new(&self.weights).is_relative() {
+            self.weights = dir.join(&self.weights).display().to_string();
+        }
     }
 }
 

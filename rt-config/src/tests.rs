@@ -310,3 +310,20 @@ fn policy_backend_defaults_to_rust_and_takes_external() {
         "{e}"
     );
 }
+
+#[test]
+fn relative_weights_paths_are_relative_to_the_file_that_names_them() {
+    let dir = std::env::temp_dir().join(format!("rt-config-weights-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let path = dir.join("task.toml");
+    let text = "[predictor]\nweights = \"w/pi_f.safetensors\"\n[policy]\nweights = \"/abs/pi_g.safetensors\"\n";
+    std::fs::write(&path, text).unwrap();
+    let cfg = Config::from_file(&path).unwrap();
+    std::fs::remove_dir_all(&dir).unwrap();
+    assert_eq!(
+        cfg.predictor.model.weights,
+        dir.join("w/pi_f.safetensors").display().to_string()
+    );
+    assert_eq!(cfg.policy.model.weights, "/abs/pi_g.safetensors");
+    assert!(load("").unwrap().policy.model.random_weights());
+}
