@@ -27,6 +27,8 @@ pub struct Ursim {
     pub primary_port: u16,
     /// Real-time interface port (30003; 0 picks a free one).
     pub realtime_port: u16,
+    /// Port of the fault-injection control channel (0: off, the default).
+    pub control_port: u16,
 }
 
 impl Ursim {
@@ -75,6 +77,7 @@ impl Section for Ursim {
             gripper_speed_m_s: r.float("gripper_speed_m_s", 0.1, 1e-3..=1.0),
             primary_port: r.uint("primary_port", 30001, 0..=65535) as u16,
             realtime_port: r.uint("realtime_port", 30003, 0..=65535) as u16,
+            control_port: r.uint("control_port", 0, 0..=65535) as u16,
         }
     }
 }

@@ -1,6 +1,7 @@
 //! Helpers for the integration tests that start flowrt's real binaries.
 
 pub mod camera;
+pub mod fault;
 pub mod python;
 pub mod service;
 pub mod servo;

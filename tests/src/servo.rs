@@ -9,6 +9,37 @@ use flowrt_runtime::time::now_ns;
 use std::process::{ExitStatus, Stdio};
 use std::time::{Duration, Instant};
 
+/// Slack on the limits for the finite differences of the commanded path.
+const LIMIT_MARGIN: f64 = 1.05;
+
+/// The translation of a UR pose `[m]`.
+pub fn position(pose: &[f64; 6]) -> [f64; 3] {
+    [pose[0], pose[1], pose[2]]
+}
+
+/// Euclidean distance `[m]`.
+pub fn distance(a: [f64; 3], b: [f64; 3]) -> f64 {
+    ((a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2) + (a[2] - b[2]).powi(2)).sqrt()
+}
+
+/// Commanded velocities between consecutive ticks `[m/s]` (pairs with a lost sample skipped).
+pub fn velocities(states: &[Published], dt_s: f64) -> Vec<(u64, [f64; 3])> {
+    states
+        .windows(2)
+        .filter(|w| w[1].state.seq == w[0].state.seq + 1)
+        .map(|w| {
+            let (a, b) = (
+                position(&w[0].state.target_pose),
+                position(&w[1].state.target_pose),
+            );
+            (
+                w[1].state.seq,
+                std::array::from_fn(|i| (b[i] - a[i]) / dt_s),
+            )
+        })
+        .collect()
+}
+
 /// One `robot/state` sample and when the servo published it (its tick, to within the tick's work).
 #[derive(Clone, Copy, Debug)]
 pub struct Published {
@@ -16,14 +47,21 @@ pub struct Published {
     pub publish_ns: u64,
 }
 
-/// A running servo with its simulator and the test's bus ports.
+/// A running servo with its simulator and the test's bus ports (see [`Observer`], which it
+/// dereferences to).
 pub struct Rig {
     pub sim: Ursim,
-    pub config: rt_config::Config,
     servo: Option<KillOnDrop>,
     /// Where the servo writes its run summary at exit (`--summary-json`).
     pub summary: std::path::PathBuf,
     _dir: tempfile::TempDir,
+    observer: Observer,
+}
+
+/// What a servo publishes on one namespace (states, events, requests), recorded as it arrives,
+/// and the `actions` port a scripted producer answers on.
+pub struct Observer {
+    pub config: rt_config::Config,
     _bus: Bus,
     state_sub: Subscriber<RobotState>,
     event_sub: Subscriber<ServoEvent>,
@@ -32,6 +70,19 @@ pub struct Rig {
     pub states: Vec<Published>,
     pub events: Vec<ServoEvent>,
     pub requests: Vec<InferRequest>,
+}
+
+impl std::ops::Deref for Rig {
+    type Target = Observer;
+    fn deref(&self) -> &Observer {
+        &self.observer
+    }
+}
+
+impl std::ops::DerefMut for Rig {
+    fn deref_mut(&mut self) -> &mut Observer {
+        &mut self.observer
+    }
 }
 
 impl Rig {
@@ -59,24 +110,7 @@ impl Rig {
         let path = dir.path().join("flowrt.toml");
         std::fs::write(&path, &toml).expect("writing the test config");
         let config = rt_config::Config::from_file(&path).expect("the test config is valid");
-        let bus = Bus::builder()
-            .namespace(&namespace)
-            .name("servo-test")
-            .create()
-            .expect("the test bus");
-        let state_sub = bus
-            .subscriber(topic::ROBOT_STATE)
-            .create()
-            .expect("robot/state");
-        let event_sub = bus
-            .subscriber(topic::SERVO_EVENTS)
-            .create()
-            .expect("servo/events");
-        let request_sub = bus
-            .subscriber(topic::INFER_REQUEST)
-            .create()
-            .expect("infer/request");
-        let actions = bus.publisher(topic::ACTIONS).create().expect("actions");
+        let observer = Observer::new(&namespace, config);
         let summary = dir.path().join("summary.json");
         let servo = command("flowrt-servo")
             .arg("--config")
@@ -93,18 +127,10 @@ impl Rig {
             .expect("flowrt-servo starts");
         let mut rig = Rig {
             sim,
-            config,
             servo: Some(KillOnDrop(servo)),
             summary,
             _dir: dir,
-            _bus: bus,
-            state_sub,
-            event_sub,
-            request_sub,
-            actions,
-            states: Vec::new(),
-            events: Vec::new(),
-            requests: Vec::new(),
+            observer,
         };
         rig.until(
             Duration::from_secs(30),
@@ -113,6 +139,58 @@ impl Rig {
             |r| r.has(EventKind::Ready),
         );
         rig
+    }
+
+    /// SIGTERM, then waits for the exit (killing it after 15 s).
+    pub fn stop(&mut self) -> ExitStatus {
+        let mut servo = self.servo.take().expect("the servo runs");
+        // SAFETY: kill(2) on the pid of a child this rig started and has not reaped.
+        unsafe { libc::kill(servo.0.id() as libc::pid_t, libc::SIGTERM) };
+        let end = Instant::now() + Duration::from_secs(15);
+        loop {
+            self.pump();
+            if let Some(status) = servo.0.try_wait().expect("waiting for the servo") {
+                return status;
+            }
+            assert!(Instant::now() < end, "flowrt-servo did not exit on SIGTERM");
+            std::thread::sleep(Duration::from_millis(5));
+        }
+    }
+}
+
+impl Observer {
+    /// Subscribes to `robot/state`, `servo/events` and `infer/request` of `namespace` and opens
+    /// its `actions`; `config` is the deployment the servo runs.
+    pub fn new(namespace: &str, config: rt_config::Config) -> Observer {
+        let bus = Bus::builder()
+            .namespace(namespace)
+            .name("servo-test")
+            .create()
+            .expect("the test bus");
+        let state_sub = bus
+            .subscriber(topic::ROBOT_STATE)
+            .create()
+            .expect("robot/state");
+        let event_sub = bus
+            .subscriber(topic::SERVO_EVENTS)
+            .create()
+            .expect("servo/events");
+        let request_sub = bus
+            .subscriber(topic::INFER_REQUEST)
+            .create()
+            .expect("infer/request");
+        let actions = bus.publisher(topic::ACTIONS).create().expect("actions");
+        Observer {
+            config,
+            _bus: bus,
+            state_sub,
+            event_sub,
+            request_sub,
+            actions,
+            states: Vec::new(),
+            events: Vec::new(),
+            requests: Vec::new(),
+        }
     }
 
     /// Reads everything the servo published since the last call.
@@ -137,7 +215,7 @@ impl Rig {
         limit: Duration,
         what: &str,
         mut producer: Option<&mut Producer>,
-        done: impl Fn(&Rig) -> bool,
+        done: impl Fn(&Observer) -> bool,
     ) {
         let end = Instant::now() + limit;
         loop {
@@ -193,20 +271,29 @@ impl Rig {
         self.states.last().expect("a robot/state sample").state
     }
 
-    /// SIGTERM, then waits for the exit (killing it after 15 s).
-    pub fn stop(&mut self) -> ExitStatus {
-        let mut servo = self.servo.take().expect("the servo runs");
-        // SAFETY: kill(2) on the pid of a child this rig started and has not reaped.
-        unsafe { libc::kill(servo.0.id() as libc::pid_t, libc::SIGTERM) };
-        let end = Instant::now() + Duration::from_secs(15);
-        loop {
-            self.pump();
-            if let Some(status) = servo.0.try_wait().expect("waiting for the servo") {
-                return status;
-            }
-            assert!(Instant::now() < end, "flowrt-servo did not exit on SIGTERM");
-            std::thread::sleep(Duration::from_millis(5));
+    /// Velocity, per-tick velocity change and acceleration of the commanded path within
+    /// `[servo]`'s limits (with a margin for the finite differences), over every state so far.
+    pub fn assert_within_limits(&self) {
+        let s = &self.config.servo;
+        let dt_s = s.period_ns() as f64 * 1e-9;
+        let v = velocities(&self.states, dt_s);
+        assert!(v.len() > 1000, "too few consecutive ticks: {}", v.len());
+        let norm = |x: [f64; 3]| distance(x, [0.0; 3]);
+        let (mut max_v, mut max_dv) = (0.0f64, 0.0f64);
+        for w in v.windows(2).filter(|w| w[1].0 == w[0].0 + 1) {
+            max_v = max_v.max(norm(w[1].1));
+            max_dv = max_dv.max(distance(w[1].1, w[0].1));
         }
+        assert!(
+            max_v <= s.max_lin_vel_m_s * LIMIT_MARGIN,
+            "velocity {max_v} m/s"
+        );
+        let dv_bound = s.max_lin_acc_m_s2 * dt_s * LIMIT_MARGIN;
+        assert!(
+            max_dv <= dv_bound,
+            "a tick changed velocity by {max_dv} m/s (bound {dv_bound})"
+        );
+        assert!(max_v > 0.005, "the arm hardly moved: {max_v} m/s");
     }
 }
 
@@ -255,7 +342,7 @@ impl Producer {
     }
 
     /// Publishes `c` now.
-    pub fn publish(&mut self, rig: &Rig, c: ActionChunk) {
+    pub fn publish(&mut self, rig: &Observer, c: ActionChunk) {
         let mut c = c;
         c.timing.end_ns = now_ns();
         rig.actions.send(c).expect("publishing a chunk");
@@ -263,7 +350,7 @@ impl Producer {
     }
 
     /// Takes new requests and publishes the answers that are due.
-    pub fn step(&mut self, rig: &Rig) {
+    pub fn step(&mut self, rig: &Observer) {
         let dt_ns = rig.config.cadence.action_dt_ns();
         while self.seen_requests < rig.requests.len() {
             let request = rig.requests[self.seen_requests];

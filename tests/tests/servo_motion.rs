@@ -8,62 +8,10 @@ use std::time::Duration;
 use flowrt_runtime::motion::TcpPose;
 use flowrt_runtime::msg::{EventKind, Reason, ServoEvent};
 use flowrt_runtime::time::now_ns;
-use flowrt_tests::servo::{Producer, Published, Rig};
+use flowrt_tests::servo::{Producer, Rig, distance, position, velocities};
 
 /// 20 mm/s along +x and 10 mm/s along -y at 100 ms per action, gripper half open.
 const ACTION: [f64; 7] = [0.002, -0.001, 0.0, 0.0, 0.0, 0.0, 0.04];
-/// Slack on the limits for the finite differences of the commanded path.
-const LIMIT_MARGIN: f64 = 1.05;
-
-fn position(pose: &[f64; 6]) -> [f64; 3] {
-    [pose[0], pose[1], pose[2]]
-}
-
-fn distance(a: [f64; 3], b: [f64; 3]) -> f64 {
-    ((a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2) + (a[2] - b[2]).powi(2)).sqrt()
-}
-
-/// Commanded velocities between consecutive ticks `[m/s]` (pairs with a lost sample skipped).
-fn velocities(states: &[Published], dt_s: f64) -> Vec<(u64, [f64; 3])> {
-    states
-        .windows(2)
-        .filter(|w| w[1].state.seq == w[0].state.seq + 1)
-        .map(|w| {
-            let (a, b) = (
-                position(&w[0].state.target_pose),
-                position(&w[1].state.target_pose),
-            );
-            (
-                w[1].state.seq,
-                std::array::from_fn(|i| (b[i] - a[i]) / dt_s),
-            )
-        })
-        .collect()
-}
-
-/// Velocity, per-tick velocity change and acceleration within `[servo]`'s limits, with a margin.
-fn assert_within_limits(rig: &Rig) {
-    let s = &rig.config.servo;
-    let dt_s = s.period_ns() as f64 * 1e-9;
-    let v = velocities(&rig.states, dt_s);
-    assert!(v.len() > 1000, "too few consecutive ticks: {}", v.len());
-    let norm = |x: [f64; 3]| distance(x, [0.0; 3]);
-    let (mut max_v, mut max_dv) = (0.0f64, 0.0f64);
-    for w in v.windows(2).filter(|w| w[1].0 == w[0].0 + 1) {
-        max_v = max_v.max(norm(w[1].1));
-        max_dv = max_dv.max(distance(w[1].1, w[0].1));
-    }
-    assert!(
-        max_v <= s.max_lin_vel_m_s * LIMIT_MARGIN,
-        "velocity {max_v} m/s"
-    );
-    let dv_bound = s.max_lin_acc_m_s2 * dt_s * LIMIT_MARGIN;
-    assert!(
-        max_dv <= dv_bound,
-        "a tick changed velocity by {max_dv} m/s (bound {dv_bound})"
-    );
-    assert!(max_v > 0.005, "the arm hardly moved: {max_v} m/s");
-}
 
 /// Action indices executed per chunk id, from `robot/state`.
 fn executed(rig: &Rig) -> BTreeMap<u64, BTreeSet<u32>> {
@@ -138,7 +86,7 @@ fn bad_chunks_are_rejected_with_their_reason_while_motion_goes_on() {
         "motion stopped: {:?}",
         rig.kinds()
     );
-    assert_within_limits(&rig);
+    rig.assert_within_limits();
     // The good chunks kept coming and ran.
     let after = expected[0].0;
     assert!(executed(&rig).keys().filter(|&&id| id > after).count() >= 5);
@@ -190,5 +138,5 @@ fn a_silent_producer_ends_in_a_stop_and_a_fresh_chunk_resumes_without_a_jump() {
         at_rest.position_m.to_array(),
     );
     assert!(jump < 1e-3, "the resume jumped {jump} m");
-    assert_within_limits(&rig);
+    rig.assert_within_limits();
 }

@@ -47,7 +47,7 @@ struct Cli {
     /// Real-time interface (default: ursim.realtime_port, 30003).
     #[arg(long)]
     realtime_port: Option<u16>,
-    /// Fault-injection control channel (off unless given).
+    /// Fault-injection control channel (default: ursim.control_port; off when 0).
     #[arg(long)]
     control_port: Option<u16>,
     /// major.minor.bugfix.build (default: ursim.controller_version, else 5.11.0.0 for ur5e,
@@ -158,7 +158,9 @@ fn main() -> Result<()> {
             cli.primary_port.unwrap_or(ursim.primary_port),
             cli.realtime_port.unwrap_or(ursim.realtime_port),
         ],
-        control: cli.control_port,
+        control: cli
+            .control_port
+            .or((ursim.control_port != 0).then_some(ursim.control_port)),
     };
     let version = match &cli.controller_version {
         Some(v) => parse_version(v)?,

@@ -1,0 +1,517 @@
+//! Shared pieces of the fault-injection suite (`tests/tests/fault_*.rs`): a whole `flowrt up`
+//! deployment in a temp dir, the arm as the controller sees it, a stop detector, the iceoryx2
+//! nodes of a namespace, and the reaction-time log the README's table is made from.
+
+use std::collections::BTreeMap;
+use std::io::{BufRead, BufReader, Write};
+use std::net::{SocketAddr, TcpStream};
+use std::path::PathBuf;
+use std::process::{ExitStatus, Stdio};
+use std::sync::{Arc, Mutex};
+use std::time::{Duration, Instant};
+
+use flowrt_runtime::time::now_ns;
+use iceoryx2::prelude::*;
+
+use crate::servo::{Observer, Producer, Published};
+use crate::{KillOnDrop, command, free_port, unique_namespace};
+
+/// Below this TCP speed the arm counts as at rest `[m/s]`.
+pub const REST_M_S: f64 = 1e-3;
+/// The arm counts as at rest once it stayed below [`REST_M_S`] this long (controller time) `[s]`.
+const REST_FOR_S: f64 = 0.1;
+/// How often [`ArmWatch`] polls the controller.
+const POLL: Duration = Duration::from_millis(4);
+/// Longest wait for a service of `flowrt up` to come (back) up: model warm-up on 2 loaded cores.
+pub const UP_WAIT: Duration = Duration::from_secs(120);
+
+/// `flowrt up` on a deployment of its own: free robot ports, a unique bus namespace, the
+/// simulator's control channel on, recordings in the temp dir. Dereferences to the [`Observer`]
+/// of its bus; killed (with every child) on drop.
+pub struct Up {
+    child: Option<KillOnDrop>,
+    log: Arc<Mutex<Vec<String>>>,
+    /// The deployment file `flowrt up` runs.
+    pub config_path: PathBuf,
+    /// flowrt-ursim's fault-injection control channel.
+    pub control: SocketAddr,
+    /// The temp dir holding the file and `rec/`, the recordings.
+    pub dir: tempfile::TempDir,
+    observer: Observer,
+}
+
+impl std::ops::Deref for Up {
+    type Target = Observer;
+    fn deref(&self) -> &Observer {
+        &self.observer
+    }
+}
+
+impl std::ops::DerefMut for Up {
+    fn deref_mut(&mut self) -> &mut Observer {
+        &mut self.observer
+    }
+}
+
+/// The deployment text: the rig's lines, then `sections` (`("servo", "watchdog_ms = 100.0")`),
+/// a key given in both taking the caller's value.
+fn deployment(base: &[(&str, String)], sections: &[(&str, &str)]) -> String {
+    let mut tables: BTreeMap<String, BTreeMap<String, String>> = BTreeMap::new();
+    let lines = base
+        .iter()
+        .map(|(t, l)| (*t, l.as_str()))
+        .chain(sections.iter().copied());
+    for (table, text) in lines {
+        for line in text.lines().filter(|l| !l.trim().is_empty()) {
+            let key = line.split('=').next().unwrap_or(line).trim().to_owned();
+            tables
+                .entry(table.to_owned())
+                .or_default()
+                .insert(key, line.to_owned());
+        }
+    }
+    let mut toml = String::new();
+    for (table, keys) in tables {
+        toml += &format!("[{table}]\n");
+        for line in keys.values() {
+            toml += line;
+            toml.push('\n');
+        }
+        toml.push('\n');
+    }
+    toml
+}
+
+impl Up {
+    /// Writes the deployment (with `sections` on top, see [`deployment`]) and starts
+    /// `flowrt up` on it; returns at once (wait with [`Up::wait_ready`]). The servo runs with the
+    /// limits and the generous watchdog of [`crate::servo::Rig`], on SCHED_FIFO where permitted.
+    pub fn start(test: &str, sections: &[(&str, &str)]) -> Up {
+        let namespace = unique_namespace(test);
+        let dir = tempfile::tempdir().expect("a temp dir");
+        let control = free_port();
+        let base = [
+            ("bus", format!("namespace = \"{namespace}\"")),
+            (
+                "robot",
+                format!(
+                    "rtde_port = {}\ndashboard_port = {}\nscript_port = {}",
+                    free_port(),
+                    free_port(),
+                    free_port()
+                ),
+            ),
+            (
+                "ursim",
+                format!("primary_port = 0\nrealtime_port = 0\ncontrol_port = {control}"),
+            ),
+            (
+                "servo",
+                "watchdog_ms = 200.0\nmax_lin_acc_m_s2 = 3.0\nmax_lin_jerk_m_s3 = 200.0".into(),
+            ),
+            (
+                "rt.servo",
+                "priority = 80\nmlock = false\nrequired = false".into(),
+            ),
+            (
+                "recorder",
+                format!("directory = \"{}\"", dir.path().join("rec").display()),
+            ),
+        ];
+        let toml = deployment(&base, sections);
+        let config_path = dir.path().join("flowrt.toml");
+        std::fs::write(&config_path, &toml).expect("writing the deployment");
+        let config = rt_config::Config::from_file(&config_path)
+            .unwrap_or_else(|e| panic!("the test deployment is valid: {e}\n{toml}"));
+        let observer = Observer::new(&namespace, config);
+        let mut child = command("flowrt")
+            .args(["up", "--config"])
+            .arg(&config_path)
+            .env(
+                "RUST_LOG",
+                std::env::var("RUST_LOG").unwrap_or_else(|_| "warn".into()),
+            )
+            .stdin(Stdio::null())
+            .stdout(Stdio::null())
+            .stderr(Stdio::piped())
+            .spawn()
+            .expect("flowrt up starts");
+        let stderr = child.stderr.take().expect("piped stderr");
+        let log = Arc::new(Mutex::new(Vec::new()));
+        let sink = Arc::clone(&log);
+        std::thread::spawn(move || {
+            for line in BufReader::new(stderr).lines().map_while(Result::ok) {
+                sink.lock().unwrap().push(line);
+            }
+        });
+        Up {
+            child: Some(KillOnDrop(child)),
+            log,
+            config_path,
+            control: SocketAddr::from(([127, 0, 0, 1], control)),
+            dir,
+            observer,
+        }
+    }
+
+    /// Everything `flowrt up` and its children wrote to stderr so far.
+    pub fn log(&self) -> String {
+        self.log.lock().unwrap().join("\n")
+    }
+
+    /// Lines logged so far (an index for [`Up::until_log`]).
+    pub fn log_len(&self) -> usize {
+        self.log.lock().unwrap().len()
+    }
+
+    /// Pumps the bus (and lets `producer` answer) until a line logged at index `from` or later
+    /// satisfies `matches`; returns it. Panics after `limit` with the log.
+    pub fn until_log(
+        &mut self,
+        limit: Duration,
+        from: usize,
+        producer: Option<&mut Producer>,
+        matches: impl Fn(&str) -> bool,
+    ) -> String {
+        let log = Arc::clone(&self.log);
+        let find = move || {
+            let lines = log.lock().unwrap();
+            lines.iter().skip(from).find(|l| matches(l)).cloned()
+        };
+        let end = Instant::now() + limit;
+        let mut producer = producer;
+        loop {
+            self.observer.pump();
+            if let Some(p) = producer.as_deref_mut() {
+                p.step(&self.observer);
+            }
+            if let Some(line) = find() {
+                return line;
+            }
+            assert!(
+                Instant::now() < end,
+                "no such line within {limit:?}; the log:\n{}",
+                self.log()
+            );
+            std::thread::sleep(Duration::from_millis(1));
+        }
+    }
+
+    /// Waits until `service` reported ready (or restarted) at line `from` or later; its pid.
+    pub fn wait_up(&mut self, service: &str, from: usize, producer: Option<&mut Producer>) -> i32 {
+        let ready = format!("flowrt up: {service} ready after");
+        let restarted = format!("flowrt up: {service} restarted");
+        let line = self.until_log(UP_WAIT, from, producer, |l| {
+            l.starts_with(&ready) || l.starts_with(&restarted)
+        });
+        pid_in(&line)
+    }
+
+    /// Waits until the whole deployment is up (its last service, the recorder or the policy,
+    /// reported ready).
+    pub fn wait_all_ready(&mut self) {
+        let last = if self.config.recorder.enabled {
+            "recorder"
+        } else if self.config.policy.backend == rt_config::PolicyBackend::Rust {
+            "policy"
+        } else {
+            "predictor"
+        };
+        self.wait_up(last, 0, None);
+    }
+
+    /// The pid `service` runs as now (the newest ready/restarted line).
+    pub fn pid(&self, service: &str) -> i32 {
+        let ready = format!("flowrt up: {service} ready after");
+        let restarted = format!("flowrt up: {service} restarted");
+        let lines = self.log.lock().unwrap();
+        let line = lines
+            .iter()
+            .rev()
+            .find(|l| l.starts_with(&ready) || l.starts_with(&restarted))
+            .unwrap_or_else(|| panic!("{service} never came up"));
+        pid_in(line)
+    }
+
+    /// SIGKILLs `service`, as a crash would; returns when (CLOCK_MONOTONIC ns).
+    pub fn kill9(&self, service: &str) -> u64 {
+        let pid = self.pid(service);
+        let t0 = now_ns();
+        // SAFETY: kill(2) on a pid flowrt up reported for its child.
+        assert_eq!(unsafe { libc::kill(pid, libc::SIGKILL) }, 0, "kill {pid}");
+        t0
+    }
+
+    /// Sends one fault-injection command to flowrt-ursim and returns the answer line.
+    pub fn ursim(&self, command: &str) -> String {
+        control(self.control, command)
+    }
+
+    /// SIGTERM to `flowrt up` (it stops the servo first, then the rest); its exit status.
+    pub fn stop(&mut self) -> ExitStatus {
+        let mut up = self.child.take().expect("flowrt up runs");
+        // SAFETY: kill(2) on the pid of our own, unreaped child.
+        unsafe { libc::kill(up.0.id() as libc::pid_t, libc::SIGTERM) };
+        let end = Instant::now() + Duration::from_secs(60);
+        loop {
+            self.observer.pump();
+            if let Some(status) = up.0.try_wait().expect("waiting for flowrt up") {
+                return status;
+            }
+            assert!(
+                Instant::now() < end,
+                "flowrt up did not exit on SIGTERM; the log:\n{}",
+                self.log()
+            );
+            std::thread::sleep(Duration::from_millis(5));
+        }
+    }
+}
+
+/// The pid of a `... (pid N)` or `... pid N)` line of `flowrt up`.
+fn pid_in(line: &str) -> i32 {
+    line.rsplit("pid ")
+        .next()
+        .and_then(|p| p.trim_end_matches(')').parse().ok())
+        .unwrap_or_else(|| panic!("no pid in {line:?}"))
+}
+
+/// One fault-injection command to flowrt-ursim's control channel at `addr`; the answer line.
+pub fn control(addr: SocketAddr, command: &str) -> String {
+    let mut stream = TcpStream::connect(addr).expect("the control channel accepts");
+    stream
+        .set_read_timeout(Some(Duration::from_secs(5)))
+        .expect("setting a timeout");
+    writeln!(stream, "{command}").expect("sending a control command");
+    let mut answer = String::new();
+    BufReader::new(stream)
+        .read_line(&mut answer)
+        .expect("the control channel answers");
+    answer.trim_end().to_string()
+}
+
+/// The iceoryx2 nodes registered at the services of one namespace, by state.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct Nodes {
+    /// Registrations of live processes.
+    pub alive: usize,
+    /// Registrations of processes that died and were not reclaimed yet.
+    pub dead: usize,
+    /// The namespace's services (each backed by files in `/dev/shm` and `/tmp/iceoryx2`).
+    pub services: usize,
+}
+
+/// Counts the node registrations of every service whose name starts with `namespace/`.
+pub fn nodes(namespace: &str) -> Nodes {
+    let prefix = format!("{namespace}/");
+    let mut n = Nodes::default();
+    ipc::Service::list(Config::global_config(), |service| {
+        if service.static_details.name().as_str().starts_with(&prefix) {
+            n.services += 1;
+            for node in service.dynamic_details.iter().flat_map(|d| &d.nodes) {
+                match node {
+                    NodeState::Alive(_) => n.alive += 1,
+                    NodeState::Dead(_) => n.dead += 1,
+                    NodeState::Inaccessible(_) | NodeState::Undefined(_) => {}
+                }
+            }
+        }
+        CallbackProgression::Continue
+    })
+    .expect("listing the iceoryx2 services");
+    n
+}
+
+/// Host time (ns) of the first sample at or after `t0_ns` that starts [`REST_FOR_S`] of samples
+/// (by their own clock) below [`REST_M_S`]. Samples are `(host_ns, clock_s, speed_m_s)`.
+pub fn rest_start(samples: &[(u64, f64, f64)], t0_ns: u64) -> Option<u64> {
+    let first = samples.iter().position(|s| s.0 >= t0_ns)?;
+    let s = &samples[first..];
+    (0..s.len()).find_map(|i| {
+        let stretch = s[i..]
+            .iter()
+            .take_while(|x| x.1 - s[i].1 <= REST_FOR_S)
+            .collect::<Vec<_>>();
+        let long_enough = stretch.last()?.1 - s[i].1 >= REST_FOR_S * 0.99;
+        (long_enough && stretch.iter().all(|x| x.2 < REST_M_S)).then_some(s[i].0)
+    })
+}
+
+/// The servo's `robot/state` as rest-detector samples: publish time, controller time, actual
+/// TCP speed.
+pub fn state_speeds(states: &[Published]) -> Vec<(u64, f64, f64)> {
+    states
+        .iter()
+        .map(|p| {
+            let v = &p.state.tcp_speed;
+            let speed = (v[0] * v[0] + v[1] * v[1] + v[2] * v[2]).sqrt();
+            (p.publish_ns, p.state.controller_time_s, speed)
+        })
+        .collect()
+}
+
+/// One poll of the controller: when (host), the controller's own time and the TCP position.
+#[derive(Clone, Copy, Debug)]
+struct ArmSample {
+    host_ns: u64,
+    time_s: f64,
+    position_m: [f64; 3],
+}
+
+/// The arm as the controller (flowrt-ursim) sees it, polled from its control channel, so a test
+/// sees the arm stop even while the servo is dead or its link is down.
+pub struct ArmWatch {
+    samples: Arc<Mutex<Vec<ArmSample>>>,
+}
+
+impl ArmWatch {
+    /// Polls the controller behind `control` every few ms until dropped (the thread ends when the
+    /// simulator goes).
+    pub fn start(control: SocketAddr) -> ArmWatch {
+        let samples = Arc::new(Mutex::new(Vec::new()));
+        let sink = Arc::downgrade(&samples);
+        let stream = TcpStream::connect(control).expect("the control channel accepts");
+        std::thread::spawn(move || {
+            let mut writer = stream.try_clone().expect("cloning the control stream");
+            let mut reader = BufReader::new(stream);
+            let mut line = String::new();
+            while let Some(sink) = sink.upgrade() {
+                line.clear();
+                if writeln!(writer, "state").is_err() || reader.read_line(&mut line).is_err() {
+                    return;
+                }
+                if let Some(s) = parse_state(&line) {
+                    sink.lock().unwrap().push(s);
+                }
+                drop(sink);
+                std::thread::sleep(POLL);
+            }
+        });
+        ArmWatch { samples }
+    }
+
+    /// `(host_ns, controller time, speed since the previous poll)` per poll.
+    fn speeds(&self) -> Vec<(u64, f64, f64)> {
+        let s = self.samples.lock().unwrap();
+        s.windows(2)
+            .filter(|w| w[1].time_s > w[0].time_s)
+            .map(|w| {
+                let d = crate::servo::distance(w[1].position_m, w[0].position_m);
+                (w[1].host_ns, w[1].time_s, d / (w[1].time_s - w[0].time_s))
+            })
+            .collect()
+    }
+
+    /// The first host time after `t0_ns` from which the arm stays at rest; waits up to `limit`
+    /// for it and panics without.
+    pub fn at_rest_after(&self, t0_ns: u64, limit: Duration) -> u64 {
+        let end = Instant::now() + limit;
+        loop {
+            if let Some(t) = rest_start(&self.speeds(), t0_ns) {
+                return t;
+            }
+            assert!(
+                Instant::now() < end,
+                "the arm did not come to rest within {limit:?}"
+            );
+            std::thread::sleep(Duration::from_millis(20));
+        }
+    }
+
+    /// The largest TCP speed the controller showed between host times `from_ns` and `to_ns` `[m/s]`.
+    pub fn max_speed(&self, from_ns: u64, to_ns: u64) -> f64 {
+        self.speeds()
+            .iter()
+            .filter(|s| s.0 >= from_ns && s.0 <= to_ns)
+            .map(|s| s.2)
+            .fold(0.0, f64::max)
+    }
+}
+
+/// `ok time_s=T ... tcp=[x, y, z, rx, ry, rz]` -> a sample.
+fn parse_state(line: &str) -> Option<ArmSample> {
+    let time_s = line
+        .split_whitespace()
+        .find_map(|w| w.strip_prefix("time_s="))?
+        .parse()
+        .ok()?;
+    let tcp = line.split("tcp=[").nth(1)?.split(']').next()?;
+    let v: Vec<f64> = tcp
+        .split(',')
+        .map(|x| x.trim().parse())
+        .collect::<Result<_, _>>()
+        .ok()?;
+    Some(ArmSample {
+        host_ns: now_ns(),
+        time_s,
+        position_m: [*v.first()?, *v.get(1)?, *v.get(2)?],
+    })
+}
+
+/// The workspace's `target/` (the test executable runs from `target/<profile>/deps`).
+fn target_dir() -> PathBuf {
+    let exe = std::env::current_exe().expect("the test executable knows its own path");
+    exe.ancestors()
+        .find(|p| p.file_name().is_some_and(|n| n == "target"))
+        .map(PathBuf::from)
+        .unwrap_or_else(|| std::env::temp_dir())
+}
+
+/// Where [`Reaction::append`] writes: `target/fault-reactions.jsonl`.
+pub fn reactions_path() -> PathBuf {
+    target_dir().join("fault-reactions.jsonl")
+}
+
+/// One line of `target/fault-reactions.jsonl`: how long a fault took to reach its controlled
+/// state. Printed and appended, never asserted (this machine is noisy).
+pub struct Reaction {
+    fault: &'static str,
+    test: &'static str,
+    expected: &'static str,
+    reaction_ms: Option<f64>,
+}
+
+impl Reaction {
+    /// The reaction to `fault`, measured by `test` (its function name).
+    pub fn new(fault: &'static str, test: &'static str) -> Reaction {
+        Reaction {
+            fault,
+            test,
+            expected: "",
+            reaction_ms: None,
+        }
+    }
+
+    /// The controlled state the fault must end in, in words.
+    pub fn expected(mut self, expected: &'static str) -> Reaction {
+        self.expected = expected;
+        self
+    }
+
+    /// From the fault at `t0_ns` to the controlled state at `t1_ns` (CLOCK_MONOTONIC).
+    pub fn measured(mut self, t0_ns: u64, t1_ns: u64) -> Reaction {
+        self.reaction_ms = Some(t1_ns.saturating_sub(t0_ns) as f64 * 1e-6);
+        self
+    }
+
+    /// Prints the line and appends it to [`reactions_path`].
+    pub fn append(self) {
+        let line = serde_json::json!({
+            "fault": self.fault,
+            "test": self.test,
+            "reaction_ms": self.reaction_ms,
+            "expected": self.expected,
+            "unix_s": std::time::SystemTime::now()
+                .duration_since(std::time::UNIX_EPOCH)
+                .map_or(0, |d| d.as_secs()),
+        });
+        println!("fault reaction: {line}");
+        let path = reactions_path();
+        let mut f = std::fs::OpenOptions::new()
+            .create(true)
+            .append(true)
+            .open(&path)
+            .unwrap_or_else(|e| panic!("opening {}: {e}", path.display()));
+        writeln!(f, "{line}").expect("appending a reaction");
+    }
+}
