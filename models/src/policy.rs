@@ -1,7 +1,7 @@
-//! The flow-conditioned diffusion policy π_g: an observation encoder (frozen DINOv2 CLS features of
-//! the agent and hand views, a flow CNN, a proprioception MLP, over h_o steps) gives the global
-//! condition of a ConditionalUnet1D that denoises an action chunk; min-max normalizers of actions
-//! and proprioception are stored with the weights.
+//! The flow-conditioned diffusion policy π_g: an observation encoder (DINOv2 CLS features of the
+//! agent and hand views, frozen in the paper preset, a flow CNN, a proprioception MLP, over h_o
+//! steps) gives the global condition of a ConditionalUnet1D that denoises an action chunk; min-max
+//! normalizers of actions and proprioception are stored with the weights.
 //!
 //! Checkpoint names: `obs_encoder.{dinov2,flow_encoder,proprio_encoder}.*`, `model.*` (the UNet,
 //! as in Diffusion Policy), `normalizer.{action,proprio}.{min,max}`.
@@ -49,13 +49,16 @@ pub struct Config {
     pub proprio_dim: usize,
     pub proprio_hidden: usize,
     pub vit: dinov2::Config,
+    /// Keep the image encoder fixed (pretrained DINOv2); false trains it with the rest (the tiny
+    /// preset's small ViT, for which no pretrained weights exist).
+    pub freeze_vit: bool,
     pub flow: flow_cnn::Config,
     /// Its `global_cond_dim` must equal [`Config::global_cond_dim`].
     pub unet: unet1d::Config,
 }
 
 impl Config {
-    /// Fast on two CPU cores: tiny ViT (56 px), UNet (32, 64, 128).
+    /// Fast on two CPU cores: tiny ViT (56 px, trained from scratch), UNet (32, 64, 128).
     pub fn tiny() -> Self {
         let flow = flow_cnn::Config {
             h_f: 16,
@@ -63,7 +66,10 @@ impl Config {
             n_groups: 8,
             out_dim: 64,
         };
-        Self::with(dinov2::Config::tiny(), flow, 32, unet1d::Config::tiny)
+        Self {
+            freeze_vit: false,
+            ..Self::with(dinov2::Config::tiny(), flow, 32, unet1d::Config::tiny)
+        }
     }
 
     /// The paper's policy: ViT-S/14 DINOv2, UNet (256, 512, 1024).
@@ -90,6 +96,7 @@ impl Config {
             proprio_dim: 7,
             proprio_hidden,
             vit,
+            freeze_vit: true,
             flow,
             unet: unet(7, 0),
         };
@@ -164,7 +171,7 @@ impl FlowPolicy {
     }
 
     /// The global condition (B, G): per step [agent CLS, hand CLS, proprio features], in time
-    /// order, then the flow features. DINOv2 is frozen: no gradient flows into it.
+    /// order, then the flow features. A frozen DINOv2 (`freeze_vit`) gets no gradient.
     pub fn encode(&self, obs: &PolicyObs) -> Result<Tensor> {
         let steps = self.encode_steps(&obs.agent, &obs.hand, &obs.proprio)?;
         self.condition(&steps, &obs.flow)
@@ -182,11 +189,11 @@ impl FlowPolicy {
         }
         // Both views through DINOv2 in one batch.
         let views = Tensor::cat(&[agent, hand], 0)?.reshape((2 * b * h_o, c, h, w))?;
-        let cls = self
-            .dinov2
-            .forward(&views)?
-            .detach()
-            .reshape((2, b, h_o, ()))?;
+        let mut cls = self.dinov2.forward(&views)?;
+        if self.cfg.freeze_vit {
+            cls = cls.detach();
+        }
+        let cls = cls.reshape((2, b, h_o, ()))?;
         let proprio = self.proprio_norm.normalize(proprio)?;
         let proprio = self
             .proprio_fc2

@@ -29,6 +29,7 @@ fn every_policy_parameter_gets_a_gradient_and_dinov2_none() {
     let mut rng = ChaCha8Rng::seed_from_u64(1);
     let cfg = policy::Config {
         horizon: 8,
+        freeze_vit: true,
         ..policy::Config::tiny()
     };
     let vars = TrainableVars::new(2);
