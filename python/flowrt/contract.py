@@ -153,8 +153,54 @@ class ServoEvent(_Message):
     ]
 
 
+#: Most objects one task of the synthetic world has.
+MAX_WORLD_OBJECTS = 4
+
+
+class WorldObject(_Message):
+    """One object of the synthetic world: label-image value, on-table flag, base-frame pose."""
+
+    _type_name = "flowrt::WorldObject"
+    _fields_ = [
+        ("label", u32),
+        ("on_table", u32),
+        ("x_m", f64),
+        ("y_m", f64),
+        ("yaw_rad", f64),
+        ("base_z_m", f64),
+    ]
+
+
+class WorldState(_Message):
+    """Ground truth of the synthetic world on `sim/world`, once per camera tick."""
+
+    _type_name = "flowrt::WorldState"
+    _fields_ = [
+        ("contract", u32),
+        ("task", u32),
+        ("len", u32),
+        ("success", u32),
+        ("distance_to_goal_m", f64),
+        ("capture_ns", u64),
+        ("robot_seq", u64),
+        ("robot_host_ns", u64),
+        ("objects", WorldObject * MAX_WORLD_OBJECTS),
+    ]
+
+
 #: Every type of the contract, for the layout check.
-TYPES = [Stamp, FrameHeader, FlowHeader, ProducerTiming, ActionChunk, InferRequest, RobotState, ServoEvent]
+TYPES = [
+    Stamp,
+    FrameHeader,
+    FlowHeader,
+    ProducerTiming,
+    ActionChunk,
+    InferRequest,
+    RobotState,
+    ServoEvent,
+    WorldObject,
+    WorldState,
+]
 
 #: `action_index` of a servo that holds the pose.
 HOLDING = 0xFFFF_FFFF

@@ -28,6 +28,17 @@ ACTIONS = Topic("actions", 4, 16, 0, 2, True)
 ROBOT_STATE = Topic("robot/state", 2, 64, 1, 2, False)
 INFER_REQUEST = Topic("infer/request", 2, 4, 1, 2, True)
 SERVO_EVENTS = Topic("servo/events", 2, 256, 0, 2, True)
+SIM_WORLD = Topic("sim/world", 2, 16, 1, 2, True)
 
 #: All topics.
-ALL = [FRAMES_AGENT, FRAMES_HAND, WORLD_MASKS, FLOW, ACTIONS, ROBOT_STATE, INFER_REQUEST, SERVO_EVENTS]
+ALL = [
+    FRAMES_AGENT,
+    FRAMES_HAND,
+    WORLD_MASKS,
+    FLOW,
+    ACTIONS,
+    ROBOT_STATE,
+    INFER_REQUEST,
+    SERVO_EVENTS,
+    SIM_WORLD,
+]

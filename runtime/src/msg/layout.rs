@@ -14,7 +14,7 @@ use iceoryx2::prelude::ZeroCopySend;
 
 use super::{
     ActionChunk, CameraId, EventKind, FlowEncoding, FlowHeader, FrameHeader, InferRequest,
-    PixelFormat, ProducerTiming, Reason, RobotState, ServoEvent, Stamp,
+    PixelFormat, ProducerTiming, Reason, RobotState, ServoEvent, Stamp, WorldObject, WorldState,
 };
 
 /// One field of a message type.
@@ -150,6 +150,24 @@ pub fn types() -> Vec<TypeLayout> {
         layout!(
             ServoEvent,
             [contract, kind, reason, _pad, seq, t_ns, chunk_id, value]
+        ),
+        layout!(
+            WorldObject,
+            [label, on_table, x_m, y_m, yaw_rad, base_z_m]
+        ),
+        layout!(
+            WorldState,
+            [
+                contract,
+                task,
+                len,
+                success,
+                distance_to_goal_m,
+                capture_ns,
+                robot_seq,
+                robot_host_ns,
+                objects
+            ]
         ),
     ]
 }

@@ -26,6 +26,7 @@ pub mod layout;
 mod robot;
 mod stamp;
 pub mod topic;
+mod world;
 
 pub use action::{ACTION_DIM, ActionChunk, ChunkFull, InferRequest, MAX_ACTIONS, ProducerTiming};
 pub use event::{EventKind, Reason, ServoEvent};
@@ -33,6 +34,7 @@ pub use frame::{CameraId, FlowEncoding, FlowHeader, FrameHeader, PixelFormat};
 pub use robot::RobotState;
 pub use stamp::Stamp;
 pub use topic::Topic;
+pub use world::{MAX_WORLD_OBJECTS, WorldObject, WorldState};
 
 /// Version of this contract; bump it on any change of a type's fields or meaning.
 ///

@@ -14,6 +14,8 @@ fn type_names_are_explicit_and_stable() {
             RobotState::type_name(),
             ServoEvent::type_name(),
             Stamp::type_name(),
+            WorldObject::type_name(),
+            WorldState::type_name(),
         ]
     };
     assert_eq!(
@@ -25,7 +27,9 @@ fn type_names_are_explicit_and_stable() {
             "flowrt::InferRequest",
             "flowrt::RobotState",
             "flowrt::ServoEvent",
-            "flowrt::Stamp"
+            "flowrt::Stamp",
+            "flowrt::WorldObject",
+            "flowrt::WorldState"
         ]
     );
 }

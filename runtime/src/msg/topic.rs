@@ -61,6 +61,8 @@ pub const ROBOT_STATE: Topic = topic("robot/state", 2, 64, 1, 2, false);
 pub const INFER_REQUEST: Topic = topic("infer/request", 2, 4, 1, 2, true);
 /// Servo events ([`super::ServoEvent`]).
 pub const SERVO_EVENTS: Topic = topic("servo/events", 2, 256, 0, 2, true);
+/// Ground truth of the synthetic world, once per camera tick ([`super::WorldState`]).
+pub const SIM_WORLD: Topic = topic("sim/world", 2, 16, 1, 2, true);
 
 /// All topics, for tools that subscribe to everything (the recorder).
 pub const ALL: &[Topic] = &[
@@ -72,4 +74,5 @@ pub const ALL: &[Topic] = &[
     ROBOT_STATE,
     INFER_REQUEST,
     SERVO_EVENTS,
+    SIM_WORLD,
 ];
