@@ -41,6 +41,12 @@ pub struct RobotDrive {
 }
 
 impl RobotDrive {
+    /// `seq` and `host_ns` of the newest state seen (the one that last stepped the world, or
+    /// was refused), if any.
+    pub fn last(&self) -> Option<(u64, u64)> {
+        self.last
+    }
+
     /// What to do with the newest state, `first_dt_s` being the step of the very first one.
     pub fn next(&mut self, newest: Option<&RobotState>, first_dt_s: f64) -> Drive {
         let Some(state) = newest else {

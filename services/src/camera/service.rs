@@ -7,9 +7,11 @@ use std::rc::Rc;
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
 
-use flowrt_runtime::bus::{Bus, SlicePublisher, Subscriber};
+use flowrt_runtime::bus::{Bus, Publisher, SlicePublisher, Subscriber};
 use flowrt_runtime::health::Health;
-use flowrt_runtime::msg::{CameraId, FrameHeader, PixelFormat, RobotState, Topic, topic};
+use flowrt_runtime::msg::{
+    CameraId, FrameHeader, PixelFormat, RobotState, Topic, WorldState, topic,
+};
 use flowrt_runtime::time::{NS_PER_S, PeriodicTimer, now_ns};
 use rt_config::Backend;
 
@@ -215,6 +217,11 @@ pub fn run(cfg: &rt_config::Config) -> Result<Stats, CameraError> {
         Some(_) => Some(bus.subscriber::<RobotState>(topic::ROBOT_STATE).create()?),
         None => None,
     };
+    // Ground truth for a scripted expert or an evaluation, whenever a world is stepped.
+    let truth: Option<Publisher<WorldState>> = match &world {
+        Some(_) => Some(bus.publisher::<WorldState>(topic::SIM_WORLD).create()?),
+        None => None,
+    };
     // The labels belong to the agent view: published only when the world renders it.
     let masks = match (&world, cams.agent.backend == Backend::Synthetic) {
         (Some(world), true) => Some(Masks {
@@ -251,9 +258,9 @@ pub fn run(cfg: &rt_config::Config) -> Result<Stats, CameraError> {
             stats.refused_states = world.refused_states;
         }
         // Oldest deadline first; a device serves only the newest (it keeps its own queue).
+        let mut agent_capture_ns = None;
         for behind in (0..=late).rev() {
             let deadline_ns = tick.deadline_ns - behind * period_ns;
-            let mut agent_capture_ns = None;
             for view in views.iter_mut() {
                 if behind > 0 && view.source.is_device() {
                     continue;
@@ -267,6 +274,9 @@ pub fn run(cfg: &rt_config::Config) -> Result<Stats, CameraError> {
                 masks.publish(capture_ns)?;
                 stats.masks += 1;
             }
+        }
+        if let (Some(world), Some(truth)) = (&world, &truth) {
+            truth.send(world.borrow().state(agent_capture_ns.unwrap_or(0)))?;
         }
         [stats.agent, stats.hand] = [views[0].stats, views[1].stats];
         health.watchdog();

@@ -1,7 +1,7 @@
 //! The synthetic backend: the tabletop world of `[world]`, stepped with the robot's TCP and
 //! rendered straight into the loaned samples.
 
-use flowrt_runtime::msg::{CameraId, RobotState};
+use flowrt_runtime::msg::{CameraId, MAX_WORLD_OBJECTS, RobotState, WorldObject, WorldState};
 use flowrt_world::{Scenario, TcpPose, ViewSize, World, WorldConfig};
 
 use super::drive::{Drive, RobotDrive};
@@ -77,6 +77,35 @@ impl SyntheticWorld {
             CameraId::Hand => self.world.render_hand_view(rgb)?,
         }
         Ok(())
+    }
+
+    /// The world's ground truth now, for `sim/world`; `capture_ns` is the agent frame rendered
+    /// from it.
+    pub fn state(&self, capture_ns: u64) -> WorldState {
+        let mut state = WorldState {
+            task: u32::from(self.world.task().number()),
+            success: u32::from(self.world.success()),
+            distance_to_goal_m: f64::from(self.world.distance_to_goal_m()),
+            capture_ns,
+            ..WorldState::default()
+        };
+        (state.robot_seq, state.robot_host_ns) = self.drive.last().unwrap_or_default();
+        for (slot, o) in state
+            .objects
+            .iter_mut()
+            .zip(self.world.objects().iter().take(MAX_WORLD_OBJECTS))
+        {
+            *slot = WorldObject {
+                label: u32::from(o.kind.label()),
+                on_table: u32::from(o.on_table),
+                x_m: f64::from(o.x_m),
+                y_m: f64::from(o.y_m),
+                yaw_rad: f64::from(o.yaw_rad),
+                base_z_m: f64::from(o.base_z_m),
+            };
+            state.len += 1;
+        }
+        state
     }
 
     /// Renders the agent view's object labels into `labels` (one byte per pixel).
