@@ -8,7 +8,7 @@
 
 mod episode;
 mod image;
-mod json;
+pub mod json;
 mod read;
 mod run;
 

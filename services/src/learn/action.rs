@@ -1,0 +1,71 @@
+//! The action that takes the arm from one pose to the next, in the servo's convention: the
+//! inverse of `runtime::schedule::compose`, so a recorded motion becomes the chunk that would
+//! reproduce it.
+
+use flowrt_runtime::motion::{TcpPose, rotation};
+use flowrt_runtime::msg::ACTION_DIM;
+use glam::EulerRot;
+use rt_config::{ActionFrame, Rotation};
+
+/// `[dx, dy, dz, r1, r2, r3, gripper]` moving `from` to `to` (in `frame`, rotation as
+/// `convention`), with the gripper at the absolute width `gripper_m`.
+pub fn delta_action(
+    from: &TcpPose,
+    to: &TcpPose,
+    gripper_m: f64,
+    frame: ActionFrame,
+    convention: Rotation,
+) -> [f64; ACTION_DIM] {
+    let (d, dq) = match frame {
+        ActionFrame::Base => (
+            to.position_m - from.position_m,
+            to.orientation * from.orientation.inverse(),
+        ),
+        ActionFrame::Tool => {
+            let inv = from.orientation.inverse();
+            (
+                inv * (to.position_m - from.position_m),
+                inv * to.orientation,
+            )
+        }
+    };
+    let r = match convention {
+        // Extrinsic X, Y, Z (R = Rz Ry Rx) is glam's intrinsic ZYX read backwards.
+        Rotation::EulerXyz => {
+            let (z, y, x) = dq.normalize().to_euler(EulerRot::ZYX);
+            [x, y, z]
+        }
+        Rotation::Rotvec => rotation::log(dq.normalize()).to_array(),
+    };
+    [d.x, d.y, d.z, r[0], r[1], r[2], gripper_m]
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use flowrt_runtime::schedule::{compose, delta_rotation};
+    use glam::{DQuat, DVec3};
+
+    #[test]
+    fn composing_the_delta_gives_back_the_target() {
+        let from = TcpPose {
+            position_m: DVec3::new(0.1, -0.5, 0.2),
+            orientation: DQuat::from_rotation_x(3.0) * DQuat::from_rotation_z(0.2),
+        };
+        let to = TcpPose {
+            position_m: DVec3::new(0.112, -0.493, 0.195),
+            orientation: DQuat::from_rotation_y(0.05) * from.orientation,
+        };
+        for frame in [ActionFrame::Base, ActionFrame::Tool] {
+            for convention in [Rotation::EulerXyz, Rotation::Rotvec] {
+                let a = delta_action(&from, &to, 0.03, frame, convention);
+                let dq = delta_rotation([a[3], a[4], a[5]], convention);
+                let back = compose(&from, DVec3::new(a[0], a[1], a[2]), dq, frame);
+                assert!((back.position_m - to.position_m).length() < 1e-12);
+                let err = rotation::log(back.orientation * to.orientation.inverse()).length();
+                assert!(err < 1e-9, "{frame:?} {convention:?}: {err}");
+                assert_eq!(a[6], 0.03);
+            }
+        }
+    }
+}

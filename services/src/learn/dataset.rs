@@ -1,0 +1,441 @@
+//! Demo episodes into training samples: one [`Step`] per action period, with the frames already
+//! resized and normalised exactly as deployment's preprocessing does them, the task objects' mask,
+//! the proprioception at the frame's capture time and the delta action executed from that step
+//! to the next.
+//!
+//! Frames and masks are resized while an episode is read, so only the small tensors stay in
+//! memory (the tiny presets: ~110 KB per view and step).
+//!
+//! Times: a recording stamps images with their capture time and robot states with their publish
+//! time, both as Unix ns; a state's own `host_ns` is monotonic. The smallest difference between a
+//! state's publish time and its `host_ns` is the recorder's clock offset (to within the publish
+//! delay, microseconds), which puts the states on the frames' time axis.
+
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+
+use flowrt_runtime::motion::TcpPose;
+use flowrt_runtime::msg::{self, ACTION_DIM, FrameHeader, PixelFormat};
+use foxglove::Decode;
+use glam::{DQuat, EulerRot};
+use rt_config::{ActionFrame, Rotation};
+
+use super::action::delta_action;
+use super::meta::{Embodiment, EpisodeMeta, task_labels};
+use crate::infer::preprocess::{FrameError, Preprocessor};
+use crate::infer::proprio::{PROPRIO_DIM, StateHistory};
+use crate::recorder::{Channel, ReadError, Recording, json};
+
+/// A demo directory or episode could not be loaded.
+#[derive(Debug, thiserror::Error)]
+pub enum DatasetError {
+    #[error("cannot list demo directory {dir}: {source}")]
+    Dir {
+        dir: PathBuf,
+        source: std::io::Error,
+    },
+    #[error("no demo episodes (*.mcap) in {dirs}; generate some with `flowrt demos --out DIR`")]
+    NoEpisodes { dirs: String },
+    #[error(transparent)]
+    Read(#[from] ReadError),
+    #[error(
+        "{path} has no summary (its recorder died); `flowrt episode recover` it, then add the demo keys"
+    )]
+    Incomplete { path: PathBuf },
+    #[error(
+        "{path} is not a demo episode: its summary lacks `{key}` (record demos with `flowrt demos`)"
+    )]
+    NotADemo { path: PathBuf, key: &'static str },
+    #[error("{path}: summary {key} = {value:?} cannot be read")]
+    BadMeta {
+        path: PathBuf,
+        key: &'static str,
+        value: String,
+    },
+    #[error("{path}: {detail}")]
+    Image { path: PathBuf, detail: String },
+    #[error("{path}: {source}")]
+    Frame { path: PathBuf, source: FrameError },
+    #[error("{path} has no agent-view frames")]
+    NoFrames { path: PathBuf },
+}
+
+/// What to load and at which sizes.
+#[derive(Debug, Clone, PartialEq)]
+pub struct LoadOptions {
+    /// Agent-view model input, (height, width).
+    pub agent_hw: (usize, usize),
+    /// Hand-view model input, (height, width); None leaves the hand view out.
+    pub hand_hw: Option<(usize, usize)>,
+    /// Sizes of the task-object mask, (height, width), one mask per size and step.
+    pub mask_hw: Vec<(usize, usize)>,
+    /// Step period, ms; None takes each episode's `action_dt_ms`.
+    pub step_dt_ms: Option<f64>,
+    /// Only episodes whose summary says they succeeded.
+    pub successful_only: bool,
+    /// Only episodes of this embodiment (None: both).
+    pub embodiment: Option<Embodiment>,
+    /// The convention actions are expressed in (`robot.action_frame`, `robot.rotation`).
+    pub action_frame: ActionFrame,
+    pub rotation: Rotation,
+}
+
+impl LoadOptions {
+    /// Agent view for the tiny predictor (96x96, 48x48 masks), hand view as the tiny policy's
+    /// encoder (56x56), in the embedded default's action convention.
+    pub fn tiny() -> Self {
+        Self {
+            agent_hw: (96, 96),
+            hand_hw: Some((56, 56)),
+            mask_hw: vec![(48, 48)],
+            step_dt_ms: None,
+            successful_only: false,
+            embodiment: None,
+            action_frame: ActionFrame::Base,
+            rotation: Rotation::EulerXyz,
+        }
+    }
+}
+
+/// One action period of an episode.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Step {
+    /// Capture time of the agent frame, Unix ns.
+    pub t_unix_ns: u64,
+    /// Agent view, (3, H, W) planar, ImageNet-normalised.
+    pub agent: Vec<f32>,
+    /// Hand view, same layout (None: not asked for, or a human demo).
+    pub hand: Option<Vec<f32>>,
+    /// The task objects' mask at each of [`LoadOptions::mask_hw`], (H, W), 0 or 1.
+    pub masks: Vec<Vec<f32>>,
+    /// `[x, y, z, euler xyz, gripper]` at the frame's capture time (robot demos).
+    pub proprio: Option<[f32; PROPRIO_DIM]>,
+    /// The delta executed from this step to the next, `[dx, dy, dz, r1, r2, r3, gripper]`
+    /// (robot demos).
+    pub action: Option<[f32; ACTION_DIM]>,
+}
+
+/// One demo episode.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Episode {
+    pub meta: EpisodeMeta,
+    pub steps: Vec<Step>,
+}
+
+/// Every episode in `dirs` (each a directory of `*.mcap` or one file), in path order.
+pub fn load(dirs: &[PathBuf], options: &LoadOptions) -> Result<Vec<Episode>, DatasetError> {
+    let mut episodes = Vec::new();
+    for path in episode_paths(dirs)? {
+        let meta = read_meta(&path)?;
+        if (options.successful_only && !meta.success)
+            || options.embodiment.is_some_and(|e| e != meta.embodiment)
+        {
+            continue;
+        }
+        episodes.push(load_episode(meta, options)?);
+    }
+    Ok(episodes)
+}
+
+/// The episode files of `dirs`, sorted; an error when there are none.
+pub fn episode_paths(dirs: &[PathBuf]) -> Result<Vec<PathBuf>, DatasetError> {
+    let mut paths = Vec::new();
+    for dir in dirs {
+        if dir.is_file() {
+            paths.push(dir.clone());
+            continue;
+        }
+        let entries = std::fs::read_dir(dir).map_err(|source| DatasetError::Dir {
+            dir: dir.clone(),
+            source,
+        })?;
+        let mut found: Vec<PathBuf> = entries
+            .filter_map(|e| e.ok().map(|e| e.path()))
+            .filter(|p| p.extension().is_some_and(|x| x == "mcap"))
+            .collect();
+        found.sort();
+        paths.extend(found);
+    }
+    if paths.is_empty() {
+        let names: Vec<String> = dirs.iter().map(|d| d.display().to_string()).collect();
+        return Err(DatasetError::NoEpisodes {
+            dirs: names.join(", "),
+        });
+    }
+    Ok(paths)
+}
+
+/// The description in `path`'s summary.
+pub fn read_meta(path: &Path) -> Result<EpisodeMeta, DatasetError> {
+    let info = Recording::open(path)?.info()?;
+    if !info.complete {
+        return Err(DatasetError::Incomplete {
+            path: path.to_owned(),
+        });
+    }
+    EpisodeMeta::from_summary(path, &info.summary)
+}
+
+/// An image message: its capture time (Unix ns) and the undecoded protobuf.
+type Image = (u64, Vec<u8>);
+
+/// The messages of one episode that the steps are built from.
+#[derive(Default)]
+struct Raw {
+    agent: Vec<Image>,
+    hand: Vec<Image>,
+    labels: BTreeMap<u64, Vec<u8>>,
+    /// Robot states with their publish time, Unix ns.
+    states: Vec<(u64, json::RobotState)>,
+}
+
+fn read_raw(rec: &Recording) -> Result<Raw, ReadError> {
+    let mut raw = Raw::default();
+    for m in rec.messages()? {
+        let t = m.publish_time;
+        match m.channel.topic.as_str() {
+            topic if topic == Channel::FramesAgent.topic() => raw.agent.push((t, m.data.into())),
+            topic if topic == Channel::FramesHand.topic() => raw.hand.push((t, m.data.into())),
+            topic if topic == Channel::WorldMasks.topic() => {
+                raw.labels.insert(t, m.data.into());
+            }
+            topic if topic == Channel::RobotState.topic() => {
+                if let Ok(s) = serde_json::from_slice::<json::RobotState>(&m.data) {
+                    raw.states.push((t, s));
+                }
+            }
+            _ => {}
+        }
+    }
+    raw.agent.sort_by_key(|f| f.0);
+    raw.hand.sort_by_key(|f| f.0);
+    raw.states.sort_by_key(|s| s.1.host_ns);
+    Ok(raw)
+}
+
+/// Unix minus monotonic time of the recording, from its robot states (see the module doc).
+fn clock_offset(states: &[(u64, json::RobotState)]) -> Option<i128> {
+    states
+        .iter()
+        .map(|(publish, s)| *publish as i128 - i128::from(s.host_ns))
+        .min()
+}
+
+/// The robot states as the servo published them, `host_ns` moved onto the Unix axis.
+fn history(states: &[(u64, json::RobotState)], offset: i128) -> StateHistory {
+    let mut h = StateHistory::new(states.len());
+    for (_, s) in states {
+        h.push(&msg::RobotState {
+            host_ns: (i128::from(s.host_ns) + offset).max(0) as u64,
+            tcp_pose: s.tcp_pose,
+            gripper_width_m: s.gripper_width_m,
+            ..msg::RobotState::default()
+        });
+    }
+    h
+}
+
+/// The span of the robot's motion: from the first to the last state executing an action.
+fn motion_span(states: &[(u64, json::RobotState)], h_offset: i128) -> Option<(u64, u64)> {
+    let moving = states.iter().filter(|(_, s)| s.action_index.is_some());
+    let t = |s: &json::RobotState| (i128::from(s.host_ns) + h_offset).max(0) as u64;
+    let first = moving.clone().next().map(|(_, s)| t(s))?;
+    let last = moving.last().map(|(_, s)| t(s))?;
+    Some((first, last))
+}
+
+/// Indices of the agent frames one action period apart, within `span` (plus a frame either side).
+fn step_frames(agent: &[Image], dt_ns: u64, span: Option<(u64, u64)>) -> Vec<usize> {
+    let start = span.map_or(0, |(first, _)| {
+        agent.partition_point(|f| f.0 <= first).saturating_sub(1)
+    });
+    let end = span.map_or(agent.len(), |(_, last)| {
+        (agent.partition_point(|f| f.0 < last) + 1).min(agent.len())
+    });
+    let mut picked = Vec::new();
+    let mut next_t = 0u64;
+    for (i, (t, _)) in agent.iter().enumerate().take(end).skip(start) {
+        // Half a period of slack: frames arrive on the camera's grid, not the action's.
+        if picked.is_empty() || *t + dt_ns / 2 >= next_t {
+            picked.push(i);
+            next_t = t + dt_ns;
+        }
+    }
+    picked
+}
+
+fn decode(
+    path: &Path,
+    what: &str,
+    data: &[u8],
+) -> Result<foxglove::messages::RawImage, DatasetError> {
+    foxglove::messages::RawImage::decode(data).map_err(|e| DatasetError::Image {
+        path: path.to_owned(),
+        detail: format!("{what} is not a foxglove.RawImage: {e}"),
+    })
+}
+
+/// Normalises one recorded RGB frame into a new vector through `pre` (built on first use, for
+/// the recording's frame size).
+fn normalise(
+    path: &Path,
+    camera: &'static str,
+    data: &[u8],
+    out_hw: (usize, usize),
+    pre: &mut Option<Preprocessor>,
+) -> Result<Vec<f32>, DatasetError> {
+    let image = decode(path, camera, data)?;
+    let header = FrameHeader {
+        format: PixelFormat::Rgb8.code(),
+        width: image.width,
+        height: image.height,
+        stride_bytes: image.step,
+        ..FrameHeader::default()
+    };
+    let pre =
+        pre.get_or_insert_with(|| Preprocessor::new(camera, (image.width, image.height), out_hw));
+    let mut out = Vec::with_capacity(pre.frame_len());
+    pre.push_normalised(&header, &image.data, &mut out)
+        .map_err(|source| DatasetError::Frame {
+            path: path.to_owned(),
+            source,
+        })?;
+    Ok(out)
+}
+
+/// The union of `labels`' pixels in a label image, area-averaged to `(h, w)` and thresholded at
+/// half a cell.
+pub fn task_mask(
+    image: &[u8],
+    width: usize,
+    height: usize,
+    labels: &[u8],
+    hw: (usize, usize),
+) -> Vec<f32> {
+    let (mh, mw) = hw;
+    let mut out = vec![0.0; mh * mw];
+    for (my, row) in out.chunks_mut(mw).enumerate() {
+        let (y0, y1) = (
+            my * height / mh,
+            ((my + 1) * height / mh).max(my * height / mh + 1),
+        );
+        for (mx, cell) in row.iter_mut().enumerate() {
+            let (x0, x1) = (
+                mx * width / mw,
+                ((mx + 1) * width / mw).max(mx * width / mw + 1),
+            );
+            let mut hits = 0usize;
+            for y in y0..y1.min(height) {
+                let line = &image[y * width..(y + 1) * width];
+                hits += line[x0..x1.min(width)]
+                    .iter()
+                    .filter(|v| labels.contains(v))
+                    .count();
+            }
+            let area = (y1 - y0) * (x1 - x0);
+            *cell = if 2 * hits >= area { 1.0 } else { 0.0 };
+        }
+    }
+    out
+}
+
+fn tcp(p: &[f64; PROPRIO_DIM]) -> TcpPose {
+    TcpPose {
+        position_m: glam::DVec3::new(p[0], p[1], p[2]),
+        orientation: DQuat::from_euler(EulerRot::XYZ, p[3], p[4], p[5]),
+    }
+}
+
+/// Reads one episode into steps.
+pub fn load_episode(meta: EpisodeMeta, options: &LoadOptions) -> Result<Episode, DatasetError> {
+    let path = meta.path.clone();
+    let labels_of_task = task_labels(meta.world_task()?);
+    let rec = Recording::open(&path)?;
+    let raw = read_raw(&rec)?;
+    if raw.agent.is_empty() {
+        return Err(DatasetError::NoFrames { path });
+    }
+    let dt_ms = options.step_dt_ms.unwrap_or(meta.action_dt_ms);
+    let dt_ns = (dt_ms * 1e6).round().max(1.0) as u64;
+    let offset = clock_offset(&raw.states);
+    let states = offset.map(|o| history(&raw.states, o));
+    let span = offset.and_then(|o| motion_span(&raw.states, o));
+    let picked = step_frames(&raw.agent, dt_ns, span);
+
+    let (mut agent_pre, mut hand_pre) = (None, None);
+    let mut steps: Vec<Step> = Vec::with_capacity(picked.len());
+    for &i in &picked {
+        let (t, data) = &raw.agent[i];
+        let agent = normalise(&path, "agent", data, options.agent_hw, &mut agent_pre)?;
+        let hand = match (options.hand_hw, raw.hand.is_empty()) {
+            (Some(hw), false) => {
+                // The hand frame of the same camera tick: the nearest capture time.
+                let j = raw
+                    .hand
+                    .partition_point(|f| f.0 < *t)
+                    .min(raw.hand.len() - 1);
+                let j = if j > 0 && t.abs_diff(raw.hand[j - 1].0) < t.abs_diff(raw.hand[j].0) {
+                    j - 1
+                } else {
+                    j
+                };
+                Some(normalise(&path, "hand", &raw.hand[j].1, hw, &mut hand_pre)?)
+            }
+            _ => None,
+        };
+        let masks = match raw.labels.get(t) {
+            Some(data) => {
+                let img = decode(&path, "labels", data)?;
+                let (w, h) = (img.width as usize, img.height as usize);
+                if img.data.len() < w * h {
+                    return Err(DatasetError::Image {
+                        path,
+                        detail: format!(
+                            "a {w}x{h} label image holds only {} bytes",
+                            img.data.len()
+                        ),
+                    });
+                }
+                options
+                    .mask_hw
+                    .iter()
+                    .map(|&hw| task_mask(&img.data, w, h, labels_of_task, hw))
+                    .collect()
+            }
+            None => {
+                return Err(DatasetError::Image {
+                    path,
+                    detail: format!("no label image captured with the agent frame at {t} ns"),
+                });
+            }
+        };
+        let proprio = states.as_ref().and_then(|h| h.at(*t));
+        steps.push(Step {
+            t_unix_ns: *t,
+            agent,
+            hand,
+            masks,
+            proprio: proprio.map(|p| p.map(|v| v as f32)),
+            action: None,
+        });
+    }
+    // Robot demos: the delta from each step's pose to the next; the last step has no successor.
+    if let Some(h) = &states {
+        for k in 0..steps.len().saturating_sub(1) {
+            let (Some(p0), Some(p1)) = (h.at(steps[k].t_unix_ns), h.at(steps[k + 1].t_unix_ns))
+            else {
+                continue;
+            };
+            let a = delta_action(
+                &tcp(&p0),
+                &tcp(&p1),
+                p1[6],
+                options.action_frame,
+                options.rotation,
+            );
+            steps[k].action = Some(a.map(|v| v as f32));
+        }
+        steps.pop();
+    }
+    Ok(Episode { meta, steps })
+}
