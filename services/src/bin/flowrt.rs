@@ -232,6 +232,7 @@ fn with_config(path: Option<&std::path::Path>, run: impl FnOnce(&Config)) -> Exi
 /// Starts the deployment's services under supervision until `seconds` pass or a signal arrives.
 fn up(cfg: &Config, seconds: Option<f64>) -> anyhow::Result<ExitCode> {
     let plan = Plan::for_config(cfg);
+    flowrt_services::up::check_models(cfg)?;
     let run_dir = tempfile::Builder::new().prefix("flowrt-up-").tempdir()?;
     // Every child reads the same effective configuration, embedded default or not.
     let config = run_dir.path().join("flowrt.toml");

@@ -1,7 +1,9 @@
 //! `flowrt up`: starts a deployment's services as supervised child processes.
 //!
-//! Services start in dependency order (the simulator, then the servo, the cameras, the models, the
-//! recorder), each one only after the previous reported ready. Readiness, status lines and
+//! Before anything starts, the models are built once from the deployment's weights, so a bad
+//! weights file fails the whole start instead of half of it. Services start in dependency order
+//! (the simulator, then the servo, the cameras, the models, the recorder), each one only after
+//! the previous reported ready. Readiness, status lines and
 //! watchdog pings use systemd's notify protocol: the launcher binds one datagram socket per child
 //! and passes it as `$NOTIFY_SOCKET`, so a service behaves the same under `flowrt up` and under
 //! systemd. A child that dies is restarted with exponential backoff and the restart is reported.
@@ -14,7 +16,9 @@
 mod child;
 mod notify;
 mod plan;
+mod preflight;
 mod supervisor;
 
 pub use plan::{Plan, ServiceSpec};
+pub use preflight::check_models;
 pub use supervisor::{Outcome, Supervisor, SupervisorOptions, own_dir};
