@@ -1,0 +1,128 @@
+//! One evaluation run: the models start once, then each episode restarts the robot side and the
+//! world with its own seed.
+
+use std::path::{Path, PathBuf};
+use std::sync::atomic::AtomicBool;
+use std::time::Duration;
+
+use flowrt_runtime::bus::Bus;
+use flowrt_runtime::msg::topic;
+use rt_config::{Config, Scenario};
+
+use super::deployment::{Deployment, Variant, write_config};
+use super::episode::Episodes;
+use super::error::EvalError;
+use super::report::{EpisodeResult, EvalReport, Totals};
+use super::supervised::Running;
+
+/// Seeds of evaluation episodes start here by default, clear of the demos' (which start at 0).
+pub const DEFAULT_SEED: u64 = 1000;
+
+/// The time limit of `task`'s episodes: about four times the paper's average robot demo
+/// (6.61 s) for a push, more where the box must go around the obstacle or the towel wipes.
+pub fn default_time_limit(task: u32) -> Duration {
+    Duration::from_secs(match task {
+        1 | 3 => 30,
+        _ => 45,
+    })
+}
+
+/// What to evaluate and how often.
+#[derive(Debug, Clone)]
+pub struct EvalPlan {
+    /// The deployment the evaluation derives its own from (the embedded default, or --config).
+    pub base: Config,
+    pub variant: Variant,
+    pub task: u32,
+    pub scenario: Scenario,
+    pub episodes: usize,
+    /// Episode k's world is drawn from `seed + k`.
+    pub seed: u64,
+    pub time_limit: Duration,
+    /// Keep every episode's configuration and recording here (otherwise a temporary directory).
+    pub recordings: Option<PathBuf>,
+}
+
+/// Runs `plan`, calling `progress` after each episode.
+pub fn evaluate(
+    plan: &EvalPlan,
+    interrupted: &AtomicBool,
+    mut progress: impl FnMut(&EpisodeResult),
+) -> Result<EvalReport, EvalError> {
+    let deployment = Deployment::new(&plan.base, &plan.variant, plan.task, plan.scenario)?;
+    let temporary;
+    let dir: &Path = match &plan.recordings {
+        Some(dir) => {
+            std::fs::create_dir_all(dir).map_err(EvalError::io(dir))?;
+            dir
+        }
+        None => {
+            temporary = tempfile::Builder::new()
+                .prefix("flowrt-eval-")
+                .tempdir()
+                .map_err(EvalError::io(&std::env::temp_dir()))?;
+            temporary.path()
+        }
+    };
+    let models_config = dir.join("models.toml");
+    write_config(&deployment.config, &models_config)?;
+    let bus = Bus::builder()
+        .namespace(&deployment.config.bus.namespace)
+        .name("flowrt-eval")
+        .create()?;
+    let world = bus.subscriber(topic::SIM_WORLD).create()?;
+
+    let (models, models_start) = Running::start(
+        "the models".into(),
+        &deployment.models,
+        &models_config,
+        dir,
+        interrupted,
+    )?;
+    let episodes = Episodes {
+        deployment: &deployment,
+        world: &world,
+        models: &models,
+        time_limit: plan.time_limit,
+        dir,
+        keep: plan.recordings.is_some(),
+        interrupted,
+    };
+    let mut results = Vec::with_capacity(plan.episodes);
+    let mut failure = None;
+    for index in 0..plan.episodes {
+        match episodes.run(index, plan.seed + index as u64) {
+            Ok(result) => {
+                progress(&result);
+                results.push(result);
+            }
+            Err(e) => {
+                failure = Some(e);
+                break;
+            }
+        }
+    }
+    let stopped = models.stop();
+    if let Some(e) = failure {
+        return Err(e);
+    }
+    stopped?;
+    Ok(EvalReport {
+        task: plan.task,
+        scenario: scenario_name(plan.scenario).to_owned(),
+        policy: plan.variant.policy.clone().into(),
+        predictor: plan.variant.predictor.clone().map(Into::into),
+        time_limit_s: plan.time_limit.as_secs_f64(),
+        models_start_s: models_start.as_secs_f64(),
+        totals: Totals::of(&results),
+        episodes: results,
+    })
+}
+
+/// The scenario as configuration and reports spell it.
+pub fn scenario_name(scenario: Scenario) -> &'static str {
+    match scenario {
+        Scenario::Seen => "seen",
+        Scenario::Unseen => "unseen",
+    }
+}
