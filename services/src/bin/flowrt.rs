@@ -33,6 +33,8 @@ enum Command {
         #[command(subcommand)]
         action: EpisodeAction,
     },
+    /// Closed-loop evaluation in the synthetic world (success, jerkiness, late/starved; --table).
+    Eval(flowrt_services::eval::EvalArgs),
     /// Run the deployment (the embedded default without --config).
     Up {
         /// The deployment file; the embedded default when absent.
@@ -100,6 +102,16 @@ fn main() -> ExitCode {
                 ExitCode::FAILURE
             }
         },
+        Command::Eval(args) => {
+            init_logging();
+            match flowrt_services::eval::main(args) {
+                Ok(()) => ExitCode::SUCCESS,
+                Err(e) => {
+                    eprintln!("flowrt eval: {e}");
+                    ExitCode::FAILURE
+                }
+            }
+        }
         Command::Up { config, seconds } => {
             init_logging();
             match Config::load(config.as_deref())
