@@ -18,8 +18,10 @@
 //! # Ok::<(), flowrt_world::WorldError>(())
 //! ```
 
+pub mod behavior;
 pub mod config;
 pub mod error;
+pub mod human;
 pub mod layout;
 pub mod objects;
 pub mod physics;
@@ -28,8 +30,9 @@ pub mod table;
 pub mod tool;
 pub mod world;
 
+pub use behavior::Behavior;
 pub use config::{Scenario, Task, ViewSize, WorldConfig};
 pub use error::WorldError;
 pub use objects::{ObjectKind, ObjectState};
-pub use tool::TcpPose;
+pub use tool::{TcpPose, ToolKind};
 pub use world::World;

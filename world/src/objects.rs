@@ -20,6 +20,17 @@ pub enum Footprint {
     Disc { radius_m: f32 },
 }
 
+impl Footprint {
+    /// Whether a point of the object's own frame lies inside.
+    pub fn contains(self, local_m: [f32; 2]) -> bool {
+        let [x, y] = local_m;
+        match self {
+            Footprint::Rect { half_x_m, half_y_m } => x.abs() <= half_x_m && y.abs() <= half_y_m,
+            Footprint::Disc { radius_m } => x.hypot(y) <= radius_m,
+        }
+    }
+}
+
 impl ObjectKind {
     /// Its value in the ground-truth label image (0 is background; stable across tasks).
     pub fn label(self) -> u8 {
@@ -92,5 +103,14 @@ pub struct ObjectState {
 impl ObjectState {
     pub fn xy_m(&self) -> [f32; 2] {
         [self.x_m, self.y_m]
+    }
+
+    /// Whether the base-frame point `xy_m` lies over its footprint.
+    pub fn covers(&self, xy_m: [f32; 2]) -> bool {
+        let (s, c) = self.yaw_rad.sin_cos();
+        let (dx, dy) = (xy_m[0] - self.x_m, xy_m[1] - self.y_m);
+        self.kind
+            .footprint()
+            .contains([c * dx + s * dy, -s * dx + c * dy])
     }
 }

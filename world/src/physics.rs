@@ -7,6 +7,10 @@
 //! than the object's top. The towel has no contacts: pressing the fingertips onto it grips the cloth
 //! and drags it, and the pea rides on it while it lies on it. An object whose centre crosses a table
 //! edge falls off and is taken out of the simulation.
+//!
+//! Human demonstrations add two ways of moving an object without pushing it: a grasped object
+//! follows the tool rigidly (and rises with it, touching nothing while held), and a flick is an
+//! impulse after which the object slides freely until the table's friction stops it.
 
 use rapier2d::prelude::*;
 
@@ -30,11 +34,25 @@ pub struct Physics {
     /// One body per object, in the order of `objects`.
     bodies: Vec<RigidBodyHandle>,
     colliders: Vec<ColliderHandle>,
+    /// Each object's collision groups, restored when a held object is let go.
+    groups: Vec<InteractionGroups>,
     objects: Vec<ObjectState>,
     /// The tool pose of the previous step, from which the next one is interpolated.
     last_tool: Option<ToolPose>,
     /// Where the fingertips hold the towel, in the towel's frame, while they press on it.
     towel_grip_m: Option<Vector>,
+    /// The object the tool has grasped, if any.
+    held: Option<Held>,
+}
+
+/// A grasped object: its pose in the tool's planar frame, and the fingertip height it was taken
+/// at, so raising the tool lifts it by as much.
+#[derive(Clone, Copy)]
+struct Held {
+    index: usize,
+    in_tool: Pose,
+    grip_z_m: f32,
+    lift_m: f32,
 }
 
 /// The tool's planar state at one substep.
@@ -76,7 +94,7 @@ impl Physics {
             .iter()
             .position(|o| o.kind == ObjectKind::Towel)
             .map(object_group);
-        let (mut bodies, mut colliders) = (Vec::new(), Vec::new());
+        let (mut bodies, mut colliders, mut all_groups) = (Vec::new(), Vec::new(), Vec::new());
         for (i, object) in objects.iter().enumerate() {
             let body = RigidBodyBuilder::dynamic()
                 .translation(Vector::new(object.x_m, object.y_m))
@@ -103,6 +121,7 @@ impl Physics {
             let (body, collider) = world.insert(body, collider);
             bodies.push(body);
             colliders.push(collider);
+            all_groups.push(groups);
         }
         let mut physics = Physics {
             world,
@@ -110,9 +129,11 @@ impl Physics {
             fingers,
             bodies,
             colliders,
+            groups: all_groups,
             objects,
             last_tool: None,
             towel_grip_m: None,
+            held: None,
         };
         // Report poses as the engine stores them from the start, so they only change on contact.
         physics.refresh_states();
@@ -144,6 +165,44 @@ impl Physics {
         }
         self.last_tool = Some(*tool);
         self.refresh_states();
+    }
+
+    /// Attaches the object at `index` to the tool where it is now; it touches nothing until
+    /// [`Physics::release`]. Before the first step the tool is nowhere, so nothing is taken.
+    pub fn grasp(&mut self, index: usize) {
+        let Some(tool) = self.last_tool.as_ref().map(ToolSample::of) else {
+            return;
+        };
+        let body = &self.world.bodies[self.bodies[index]];
+        self.held = Some(Held {
+            index,
+            in_tool: tool.pose().inverse() * *body.position(),
+            grip_z_m: tool.tip_z_m,
+            lift_m: 0.0,
+        });
+        self.world.colliders[self.colliders[index]].set_collision_groups(InteractionGroups::none());
+    }
+
+    /// Lets go of the held object: it drops onto the table with the tool's velocity and touches
+    /// the other objects again.
+    pub fn release(&mut self) {
+        if let Some(held) = self.held.take() {
+            self.world.colliders[self.colliders[held.index]]
+                .set_collision_groups(self.groups[held.index]);
+            self.refresh_states();
+        }
+    }
+
+    /// The index of the held object.
+    pub fn held(&self) -> Option<usize> {
+        self.held.map(|h| h.index)
+    }
+
+    /// Adds `dv_m_s` to the velocity of the object at `index`, as an impulse through its centre.
+    pub fn flick(&mut self, index: usize, dv_m_s: [f32; 2]) {
+        let body = &mut self.world.bodies[self.bodies[index]];
+        let impulse = Vector::new(dv_m_s[0], dv_m_s[1]) * body.mass();
+        body.apply_impulse(impulse, true);
     }
 
     /// Sets the fingers' target for this substep and which objects they can touch at this height.
@@ -180,6 +239,7 @@ impl Physics {
             }
             let handle = self.bodies[i];
             let held = match object.kind {
+                _ if self.held.is_some_and(|h| h.index == i) => self.carry(handle, sample, h_s),
                 ObjectKind::Towel => self.drag_towel(handle, &object, sample, h_s),
                 ObjectKind::Pea => self.ride_towel(i),
                 ObjectKind::BlackBox | ObjectKind::RedBox => false,
@@ -188,6 +248,21 @@ impl Physics {
                 coulomb_friction(&mut self.world.bodies[handle], object.kind, h_s);
             }
         }
+    }
+
+    /// Moves the held object with the tool, so it sits at its grasp pose at the end of the substep.
+    fn carry(&mut self, handle: RigidBodyHandle, sample: &ToolSample, h_s: f32) -> bool {
+        let Some(held) = self.held.as_mut() else {
+            return false;
+        };
+        held.lift_m = (sample.tip_z_m - held.grip_z_m).max(0.0);
+        let target = sample.pose() * held.in_tool;
+        let body = &mut self.world.bodies[handle];
+        let now = *body.position();
+        let turn = wrap_rad(target.rotation.angle() - now.rotation.angle());
+        body.set_linvel((target.translation - now.translation) / h_s, true);
+        body.set_angvel(turn / h_s, true);
+        true
     }
 
     /// Holds the towel under pressing fingertips; true while it is held.
@@ -263,6 +338,9 @@ impl Physics {
     }
 
     fn fall(&mut self, index: usize) {
+        if self.held.is_some_and(|h| h.index == index) {
+            self.held = None;
+        }
         self.objects[index].on_table = false;
         self.world.bodies[self.bodies[index]].set_enabled(false);
     }
@@ -271,8 +349,9 @@ impl Physics {
     fn refresh_states(&mut self) {
         for i in 0..self.objects.len() {
             let pose = *self.world.bodies[self.bodies[i]].position();
-            let base_z_m = match self.towel_under(i) {
-                Some(_) if self.objects[i].on_table => ObjectKind::Towel.height_m(),
+            let base_z_m = match (self.held, self.towel_under(i)) {
+                (Some(held), _) if held.index == i => table::TABLE_Z_M + held.lift_m,
+                (_, Some(_)) if self.objects[i].on_table => ObjectKind::Towel.height_m(),
                 _ => table::TABLE_Z_M,
             };
             let object = &mut self.objects[i];
@@ -312,11 +391,14 @@ impl ToolSample {
         }
     }
 
+    /// The tool's planar pose.
+    fn pose(&self) -> Pose {
+        Pose::new(self.xy_m, self.yaw_rad)
+    }
+
     /// The sample a fraction `t` of the way to `end`, turning the short way round.
     fn lerp(&self, end: &ToolSample, t: f32) -> ToolSample {
-        let turn = (end.yaw_rad - self.yaw_rad + std::f32::consts::PI)
-            .rem_euclid(std::f32::consts::TAU)
-            - std::f32::consts::PI;
+        let turn = wrap_rad(end.yaw_rad - self.yaw_rad);
         ToolSample {
             xy_m: self.xy_m + (end.xy_m - self.xy_m) * t,
             yaw_rad: self.yaw_rad + turn * t,
@@ -324,6 +406,11 @@ impl ToolSample {
             width_m: self.width_m + (end.width_m - self.width_m) * t,
         }
     }
+}
+
+/// An angle in [-pi, pi).
+fn wrap_rad(angle_rad: f32) -> f32 {
+    (angle_rad + std::f32::consts::PI).rem_euclid(std::f32::consts::TAU) - std::f32::consts::PI
 }
 
 /// The collision group of the object at `index` (group 1 is the tool's).
@@ -334,12 +421,12 @@ fn object_group(index: usize) -> Group {
 /// Whether a base-frame point lies over an object's footprint.
 fn contains(pose: &Pose, object: &ObjectState, point: Vector) -> bool {
     let local = pose.inverse_transform_point(point);
-    match object.kind.footprint() {
-        Footprint::Rect { half_x_m, half_y_m } => {
-            local.x.abs() <= half_x_m && local.y.abs() <= half_y_m
-        }
-        Footprint::Disc { radius_m } => local.length() <= radius_m,
-    }
+    object.kind.footprint().contains([local.x, local.y])
+}
+
+/// The speed at which an object of `kind` slides `distance_m` before the table's friction stops it.
+pub fn stopping_speed_m_s(kind: ObjectKind, distance_m: f32) -> f32 {
+    (2.0 * kind.table_friction() * GRAVITY_M_S2 * distance_m.max(0.0)).sqrt()
 }
 
 /// Slows a body sliding on the table by Coulomb friction: mu g of deceleration, and the torque of a

@@ -1,7 +1,10 @@
-//! The robot's tool: the TCP pose the world is driven by and the gripper's shape in the tool frame.
+//! The manipulator's tool: the TCP pose the world is driven by and the shapes drawn in the tool frame
+//! (the robot's gripper, or a human hand or litter picker for human demonstrations).
 //!
 //! The tool frame is UR's TCP frame: its origin is between the fingertips and its z axis points out
 //! of the flange, down at the table when the gripper points down. The fingers close along its y axis.
+//! Every kind touches the objects with the same two fingertip boxes, so the physics is the same;
+//! only what the cameras see differs, which is what the predictor must learn to ignore.
 
 use glam::{Mat3, Quat, Vec3};
 
@@ -20,6 +23,16 @@ impl TcpPose {
         TcpPose {
             position_m,
             rotation_vector_rad: [std::f64::consts::PI, 0.0, 0.0],
+        }
+    }
+
+    /// Pointing down at `position_m`, the tool's x axis turned `yaw_rad` from base x about base z.
+    pub fn pointing_down_yawed(position_m: [f64; 3], yaw_rad: f64) -> Self {
+        let rotation = glam::DQuat::from_rotation_z(yaw_rad)
+            * glam::DQuat::from_rotation_x(std::f64::consts::PI);
+        TcpPose {
+            position_m,
+            rotation_vector_rad: rotation.to_scaled_axis().to_array(),
         }
     }
 
@@ -47,6 +60,42 @@ pub const PALM_HALF_M: Vec3 = Vec3::new(0.02, 0.055, 0.015);
 pub const WRIST_RADIUS_M: f32 = 0.035;
 pub const WRIST_LENGTH_M: f32 = 0.10;
 
+/// Which manipulator holds the tool frame, and so how it is drawn.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Default)]
+pub enum ToolKind {
+    /// The robot's two-finger gripper on its wrist.
+    #[default]
+    Gripper,
+    /// A human hand: four fingers facing the thumb across the closing axis, the forearm behind.
+    Hand,
+    /// A litter picker: two long jaws at the end of a shaft held from above.
+    Picker,
+}
+
+impl ToolKind {
+    /// Its name in recordings and on the command line.
+    pub fn name(self) -> &'static str {
+        match self {
+            ToolKind::Gripper => "gripper",
+            ToolKind::Hand => "hand",
+            ToolKind::Picker => "picker",
+        }
+    }
+}
+
+/// The human hand, in the tool frame: fingers (the thumb opposite them) hang this long above the
+/// fingertips, with this half thickness; the palm and the forearm sit above them.
+pub const HAND_FINGER_LENGTH_M: f32 = 0.07;
+pub const HAND_FINGER_HALF_M: f32 = 0.009;
+pub const HAND_PALM_HALF_M: Vec3 = Vec3::new(0.045, 0.03, 0.04);
+pub const FOREARM_RADIUS_M: f32 = 0.035;
+pub const FOREARM_LENGTH_M: f32 = 0.30;
+/// The litter picker: jaw length and half sizes, and the shaft above them.
+pub const PICKER_JAW_LENGTH_M: f32 = 0.09;
+pub const PICKER_JAW_HALF_M: [f32; 2] = [0.018, 0.004];
+pub const PICKER_SHAFT_RADIUS_M: f32 = 0.011;
+pub const PICKER_SHAFT_LENGTH_M: f32 = 0.60;
+
 /// The tool's pose, ready for physics (planar) and rendering (3D).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct ToolPose {
@@ -56,6 +105,8 @@ pub struct ToolPose {
     pub yaw_rad: f32,
     /// Gripper opening between the fingers' inner faces.
     pub width_m: f32,
+    /// What is drawn at the pose.
+    pub kind: ToolKind,
 }
 
 impl ToolPose {
@@ -86,6 +137,7 @@ impl ToolPose {
             rotation,
             yaw_rad,
             width_m: gripper_width_m as f32,
+            kind: ToolKind::Gripper,
         })
     }
 
@@ -117,6 +169,19 @@ mod tests {
         assert!((tool.rotation.z_axis - Vec3::NEG_Z).length() < 1e-6);
         assert!(tool.yaw_rad.abs() < 1e-6);
         assert!((tool.to_base(Vec3::new(0.0, 0.0, 0.05)).z - 0.15).abs() < 1e-6);
+    }
+
+    #[test]
+    fn a_yawed_pose_keeps_pointing_down_and_reports_its_yaw() {
+        for yaw in [-2.5f64, -0.4, 0.0, 0.7, 3.0] {
+            let tcp = TcpPose::pointing_down_yawed([0.0, -0.5, 0.1], yaw);
+            let tool = ToolPose::new(&tcp, 0.0).unwrap();
+            assert!((tool.rotation.z_axis - Vec3::NEG_Z).length() < 1e-5);
+            let turn = (tool.yaw_rad as f64 - yaw + std::f64::consts::PI)
+                .rem_euclid(std::f64::consts::TAU)
+                - std::f64::consts::PI;
+            assert!(turn.abs() < 1e-5, "yaw {yaw} read back as {}", tool.yaw_rad);
+        }
     }
 
     #[test]

@@ -8,13 +8,20 @@ use crate::physics::Physics;
 use crate::render::Renderer;
 use crate::render::camera::Camera;
 use crate::table;
-use crate::tool::{PARKED_TCP, TcpPose, ToolPose};
+use crate::tool::{PARKED_TCP, TcpPose, ToolKind, ToolPose};
+
+/// The fastest flick a hand gives a small box here; faster would cross the table in a frame.
+pub const MAX_FLICK_M_S: f32 = 3.0;
+
+/// How far above an object's top the fingertips may be and still take hold of it.
+pub const GRASP_REACH_M: f32 = 0.01;
 
 /// One episode of one task: objects, tool, cameras and each view's renderer scratch.
 pub struct World {
     task: Task,
     physics: Physics,
     tool: ToolPose,
+    tool_kind: ToolKind,
     agent_camera: Camera,
     agent: ViewSize,
     hand: ViewSize,
@@ -31,6 +38,7 @@ impl World {
             task,
             physics: Physics::new(initial_objects(task, config.scenario, config.seed)),
             tool,
+            tool_kind: ToolKind::Gripper,
             agent_camera: Camera::agent(config.agent.width_px, config.agent.height_px),
             agent: config.agent,
             hand: config.hand,
@@ -54,8 +62,68 @@ impl World {
         if !(dt_s.is_finite() && dt_s > 0.0 && dt_s <= 1.0) {
             return Err(WorldError::StepPeriod { dt_s });
         }
-        self.tool = ToolPose::new(tcp, gripper_width_m)?;
+        self.tool = ToolPose {
+            kind: self.tool_kind,
+            ..ToolPose::new(tcp, gripper_width_m)?
+        };
         self.physics.step(&self.tool, dt_s as f32);
+        Ok(())
+    }
+
+    /// Draws `kind` at the tool pose from now on (the robot's gripper until told otherwise).
+    pub fn set_tool_kind(&mut self, kind: ToolKind) {
+        self.tool_kind = kind;
+        self.tool.kind = kind;
+    }
+
+    /// The tool pose of the last step.
+    pub fn tool(&self) -> &ToolPose {
+        &self.tool
+    }
+
+    /// Attaches the object at `index` (into [`World::objects`]) to the tool: it follows the tool
+    /// rigidly, rises as the tool rises above the height it was taken at, and touches nothing
+    /// until [`World::release`]. The fingertips must be over the object, at most
+    /// [`GRASP_REACH_M`] above its top (a fingertip pressing on top holds it too).
+    pub fn grasp(&mut self, index: usize) -> Result<(), WorldError> {
+        let object = *self.object(index)?;
+        let tip = [self.tool.position_m.x, self.tool.position_m.y];
+        let top_m = object.base_z_m + object.kind.height_m();
+        if !object.covers(tip) || self.tool.tip_z_m() > top_m + GRASP_REACH_M {
+            return Err(WorldError::OutOfReach {
+                index,
+                kind: object.kind,
+                tip_m: self.tool.position_m.to_array(),
+                object_xy_m: object.xy_m(),
+                top_m,
+            });
+        }
+        self.physics.grasp(index);
+        Ok(())
+    }
+
+    /// Lets go of the held object, which drops onto the table with the tool's velocity.
+    pub fn release(&mut self) {
+        self.physics.release();
+    }
+
+    /// The index of the object the tool holds.
+    pub fn held(&self) -> Option<usize> {
+        self.physics.held()
+    }
+
+    /// Flicks the object at `index`: adds `dv_m_s` (base-frame x, y) to its velocity at once,
+    /// after which it slides until the table's friction stops it.
+    pub fn flick(&mut self, index: usize, dv_m_s: [f32; 2]) -> Result<(), WorldError> {
+        self.object(index)?;
+        let speed = dv_m_s[0].hypot(dv_m_s[1]);
+        if !(speed.is_finite() && speed <= MAX_FLICK_M_S) {
+            return Err(WorldError::Flick {
+                dv_m_s,
+                max_m_s: MAX_FLICK_M_S,
+            });
+        }
+        self.physics.flick(index, dv_m_s);
         Ok(())
     }
 
@@ -157,6 +225,23 @@ impl World {
         let objects = self.physics.objects();
         self.agent_renderer
             .labels(&self.agent_camera, objects, &self.tool, labels)
+    }
+
+    /// The object at `index`, if it is still on the table.
+    fn object(&self, index: usize) -> Result<&ObjectState, WorldError> {
+        match self.objects().get(index) {
+            Some(object) if object.on_table => Ok(object),
+            _ => Err(WorldError::NoSuchObject {
+                index,
+                on_table: self
+                    .objects()
+                    .iter()
+                    .enumerate()
+                    .filter(|(_, o)| o.on_table)
+                    .map(|(i, _)| i)
+                    .collect(),
+            }),
+        }
     }
 
     fn find(&self, kind: ObjectKind) -> Option<&ObjectState> {

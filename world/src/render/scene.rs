@@ -1,12 +1,15 @@
-//! The tabletop as flat-shaded polygons: table, printed marks, objects and the gripper.
+//! The tabletop as flat-shaded polygons: table, printed marks, objects and the manipulator (the
+//! robot's gripper, a human hand or a litter picker).
 
 use glam::{Mat3, Vec3};
 
 use crate::objects::{Footprint, ObjectKind, ObjectState};
 use crate::table;
 use crate::tool::{
-    FINGER_HALF_X_M, FINGER_HALF_Y_M, FINGER_LENGTH_M, PALM_HALF_M, ToolPose, WRIST_LENGTH_M,
-    WRIST_RADIUS_M,
+    FINGER_HALF_X_M, FINGER_HALF_Y_M, FINGER_LENGTH_M, FOREARM_LENGTH_M, FOREARM_RADIUS_M,
+    HAND_FINGER_HALF_M, HAND_FINGER_LENGTH_M, HAND_PALM_HALF_M, PALM_HALF_M, PICKER_JAW_HALF_M,
+    PICKER_JAW_LENGTH_M, PICKER_SHAFT_LENGTH_M, PICKER_SHAFT_RADIUS_M, ToolKind, ToolPose,
+    WRIST_LENGTH_M, WRIST_RADIUS_M,
 };
 
 /// The floor, seen wherever the table is not.
@@ -18,6 +21,16 @@ const BLUE_GOAL_RGB: [u8; 3] = [35, 70, 215];
 const FINGER_RGB: [u8; 3] = [170, 170, 176];
 const PALM_RGB: [u8; 3] = [60, 60, 66];
 const WRIST_RGB: [u8; 3] = [125, 125, 132];
+const SKIN_RGB: [u8; 3] = [224, 172, 138];
+const SLEEVE_RGB: [u8; 3] = [58, 88, 150];
+const PICKER_JAW_RGB: [u8; 3] = [40, 120, 62];
+const PICKER_HEAD_RGB: [u8; 3] = [28, 28, 30];
+const PICKER_SHAFT_RGB: [u8; 3] = [190, 195, 205];
+/// A human's forearm and a picker's shaft rise from the hand toward the demonstrator, who stands
+/// on the robot's side of the table (+y), and upwards.
+const ARM_DIRECTION: Vec3 = Vec3::new(0.0, 0.53, 0.848);
+/// Fingers of the hand across the tool's x axis, their centres this far apart.
+const HAND_FINGER_PITCH_M: f32 = 0.019;
 /// Printed marks float this far above the table so depth testing keeps them on top of it.
 const DECAL_LIFT_M: f32 = 0.001;
 const DECAL_SIDES: usize = 16;
@@ -67,7 +80,11 @@ impl Scene {
         for object in objects.iter().filter(|o| o.on_table) {
             self.object(object);
         }
-        self.gripper(tool);
+        match tool.kind {
+            ToolKind::Gripper => self.gripper(tool),
+            ToolKind::Hand => self.hand(tool),
+            ToolKind::Picker => self.picker(tool),
+        }
     }
 
     /// Each face with its points.
@@ -143,6 +160,72 @@ impl Scene {
             WRIST_RGB,
             0,
         );
+    }
+
+    /// Four fingers on the tool's +y side facing the thumb on its -y side, their tips at the TCP,
+    /// the palm above them and the sleeved forearm rising toward the demonstrator.
+    fn hand(&mut self, tool: &ToolPose) {
+        let axes = tool.rotation;
+        let half_len = HAND_FINGER_LENGTH_M / 2.0;
+        let side_y = tool.width_m / 2.0 + HAND_FINGER_HALF_M;
+        for k in [-1.5f32, -0.5, 0.5, 1.5] {
+            let centre = Vec3::new(k * HAND_FINGER_PITCH_M, side_y, -half_len);
+            let half = Vec3::new(HAND_FINGER_HALF_M * 0.9, HAND_FINGER_HALF_M, half_len);
+            self.cuboid(tool.to_base(centre), axes, half, SKIN_RGB, 0);
+        }
+        let thumb_half = Vec3::new(
+            HAND_FINGER_HALF_M * 1.2,
+            HAND_FINGER_HALF_M,
+            half_len * 0.75,
+        );
+        let thumb = Vec3::new(0.0, -side_y, -thumb_half.z);
+        self.cuboid(tool.to_base(thumb), axes, thumb_half, SKIN_RGB, 0);
+        let palm_half = Vec3::new(
+            HAND_PALM_HALF_M.x,
+            HAND_PALM_HALF_M.y.max(side_y + HAND_FINGER_HALF_M),
+            HAND_PALM_HALF_M.z,
+        );
+        let palm_z_m = -HAND_FINGER_LENGTH_M - palm_half.z;
+        let palm = tool.to_base(Vec3::new(0.0, 0.0, palm_z_m));
+        self.cuboid(palm, axes, palm_half, SKIN_RGB, 0);
+        let wrist = tool.to_base(Vec3::new(0.0, 0.0, palm_z_m - palm_half.z));
+        self.shaft(wrist, FOREARM_RADIUS_M, FOREARM_LENGTH_M, SLEEVE_RGB);
+    }
+
+    /// Two flat jaws closing along the tool's y axis, their tips at the TCP, under the head the
+    /// shaft rises from.
+    fn picker(&mut self, tool: &ToolPose) {
+        let axes = tool.rotation;
+        let [jaw_half_x, jaw_half_y] = PICKER_JAW_HALF_M;
+        let half = Vec3::new(jaw_half_x, jaw_half_y, PICKER_JAW_LENGTH_M / 2.0);
+        for side in [1.0, -1.0] {
+            let centre = Vec3::new(0.0, side * (tool.width_m / 2.0 + jaw_half_y), -half.z);
+            self.cuboid(tool.to_base(centre), axes, half, PICKER_JAW_RGB, 0);
+        }
+        let head_half = Vec3::new(
+            jaw_half_x * 1.2,
+            tool.width_m / 2.0 + 2.0 * jaw_half_y,
+            0.015,
+        );
+        let head_z_m = -PICKER_JAW_LENGTH_M - head_half.z;
+        let head = tool.to_base(Vec3::new(0.0, 0.0, head_z_m));
+        self.cuboid(head, axes, head_half, PICKER_HEAD_RGB, 0);
+        let top = tool.to_base(Vec3::new(0.0, 0.0, head_z_m - head_half.z));
+        self.shaft(
+            top,
+            PICKER_SHAFT_RADIUS_M,
+            PICKER_SHAFT_LENGTH_M,
+            PICKER_SHAFT_RGB,
+        );
+    }
+
+    /// A round bar from `base_m` along [`ARM_DIRECTION`]: a forearm or a picker's shaft.
+    fn shaft(&mut self, base_m: Vec3, radius_m: f32, length_m: f32, rgb: [u8; 3]) {
+        let z = ARM_DIRECTION.normalize();
+        let x = Vec3::X.cross(z).normalize();
+        let axes = Mat3::from_cols(x, z.cross(x), z);
+        let centre = base_m + z * (length_m / 2.0);
+        self.prism(centre, axes, radius_m, length_m / 2.0, WRIST_SIDES, rgb, 0);
     }
 
     /// A flat disc printed on the table.
