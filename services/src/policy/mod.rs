@@ -6,4 +6,5 @@
 
 pub mod flow;
 pub mod model;
+pub mod random_init;
 pub mod service;

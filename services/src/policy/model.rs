@@ -11,6 +11,7 @@ use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use rt_config::Preset;
 
+use super::random_init::Stats;
 use crate::infer::model::{self, InferError, ModelError};
 use crate::infer::preprocess::{FrameError, Preprocessor};
 use crate::infer::proprio::PROPRIO_DIM;
@@ -62,7 +63,13 @@ impl PolicyModel {
                 }
             })?;
         let device = model::device("policy", &p.model)?;
+        let random = p.model.random_weights();
         let net = model::build("policy", &p.model, &device, |vb| {
+            let vb = if random {
+                Stats::from_config(cfg).over(vb)?
+            } else {
+                vb
+            };
             FlowPolicy::new(&net_cfg, vb)
         })?;
         let camera = |c: &rt_config::Camera| (c.width, c.height);
