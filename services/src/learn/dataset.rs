@@ -21,6 +21,7 @@ use glam::{DQuat, EulerRot};
 use rt_config::{ActionFrame, Rotation};
 
 use super::action::delta_action;
+use super::human_masks::ExternalMasks;
 use super::meta::{Embodiment, EpisodeMeta, task_labels};
 use crate::infer::preprocess::{FrameError, Preprocessor};
 use crate::infer::proprio::{PROPRIO_DIM, StateHistory};
@@ -362,6 +363,7 @@ pub fn load_episode(meta: EpisodeMeta, options: &LoadOptions) -> Result<Episode,
     let span = offset.and_then(|o| motion_span(&raw.states, o));
     let picked = step_frames(&raw.agent, dt_ns, span);
 
+    let external = ExternalMasks::find(&path);
     let (mut agent_pre, mut hand_pre) = (None, None);
     let mut steps: Vec<Step> = Vec::with_capacity(picked.len());
     for &i in &picked {
@@ -383,8 +385,10 @@ pub fn load_episode(meta: EpisodeMeta, options: &LoadOptions) -> Result<Episode,
             }
             _ => None,
         };
-        let masks = match raw.labels.get(t) {
-            Some(data) => {
+        let masks = match (&external, raw.labels.get(t)) {
+            // An external tracker's masks (real demos) replace the recorded labels.
+            (Some(masks), _) => masks.masks(i, &options.mask_hw)?,
+            (None, Some(data)) => {
                 let img = decode(&path, "labels", data)?;
                 let (w, h) = (img.width as usize, img.height as usize);
                 if img.data.len() < w * h {
@@ -402,10 +406,12 @@ pub fn load_episode(meta: EpisodeMeta, options: &LoadOptions) -> Result<Episode,
                     .map(|&hw| task_mask(&img.data, w, h, labels_of_task, hw))
                     .collect()
             }
-            None => {
+            (None, None) => {
                 return Err(DatasetError::Image {
                     path,
-                    detail: format!("no label image captured with the agent frame at {t} ns"),
+                    detail: format!(
+                        "no label image captured with the agent frame at {t} ns; for demos without ground truth put a tracker's masks next to the episode (docs/demos.md)"
+                    ),
                 });
             }
         };

@@ -7,6 +7,8 @@
 
 pub mod action;
 pub mod dataset;
+pub mod human;
+pub mod human_masks;
 pub mod meta;
 
 pub use dataset::{DatasetError, Episode, LoadOptions, Step, load};

@@ -1,0 +1,145 @@
+//! Task-object masks from an external tracker, for real demonstrations whose recordings have no
+//! ground-truth label images: one PNG per agent-view frame in a directory next to the episode
+//! (layout in docs/demos.md). Where such a directory exists, the loader takes its masks in place
+//! of the recorded labels.
+//!
+//! ```text
+//! demos/episode-0007.mcap
+//! demos/episode-0007.masks/000000.png   mask of the episode's first agent frame
+//! demos/episode-0007.masks/000001.png   ... one per agent frame, in capture order
+//! ```
+
+use std::io::BufReader;
+use std::path::{Path, PathBuf};
+
+use super::dataset::{DatasetError, task_mask};
+
+/// The mask directory of one episode.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ExternalMasks {
+    dir: PathBuf,
+}
+
+impl ExternalMasks {
+    /// The masks next to `episode` (`NAME.mcap` -> `NAME.masks/`), if that directory exists.
+    pub fn find(episode: &Path) -> Option<Self> {
+        let dir = episode.with_extension("masks");
+        dir.is_dir().then_some(Self { dir })
+    }
+
+    /// The file holding the mask of agent frame `index` (0-based, in capture order).
+    pub fn path(&self, index: usize) -> PathBuf {
+        self.dir.join(format!("{index:06}.png"))
+    }
+
+    /// The mask of agent frame `index` at each of `sizes` (height, width), 0 or 1, resized as the
+    /// recorded labels are.
+    pub fn masks(
+        &self,
+        index: usize,
+        sizes: &[(usize, usize)],
+    ) -> Result<Vec<Vec<f32>>, DatasetError> {
+        let path = self.path(index);
+        let (mask, width, height) = read_mask(&path)?;
+        Ok(sizes
+            .iter()
+            .map(|&hw| task_mask(&mask, width, height, &[1], hw))
+            .collect())
+    }
+}
+
+/// One PNG mask as one byte per pixel, 1 where any colour channel is non-zero (alpha ignored).
+pub fn read_mask(path: &Path) -> Result<(Vec<u8>, usize, usize), DatasetError> {
+    let bad = |detail: String| DatasetError::Image {
+        path: path.to_owned(),
+        detail,
+    };
+    let file = std::fs::File::open(path).map_err(|e| {
+        bad(format!(
+            "cannot open the external mask: {e}; the tracker must write one PNG per agent frame (docs/demos.md)"
+        ))
+    })?;
+    let mut decoder = png::Decoder::new(BufReader::new(file));
+    decoder.set_transformations(png::Transformations::normalize_to_color8());
+    let mut reader = decoder
+        .read_info()
+        .map_err(|e| bad(format!("not a readable PNG mask: {e}")))?;
+    let size = reader
+        .output_buffer_size()
+        .ok_or_else(|| bad("PNG mask too large to decode".to_owned()))?;
+    let mut buf = vec![0u8; size];
+    let info = reader
+        .next_frame(&mut buf)
+        .map_err(|e| bad(format!("not a readable PNG mask: {e}")))?;
+    let (colours, samples) = match info.color_type {
+        png::ColorType::Grayscale => (1, 1),
+        png::ColorType::GrayscaleAlpha => (1, 2),
+        png::ColorType::Rgb => (3, 3),
+        // Indexed images come out as RGB(A) after normalize_to_color8.
+        png::ColorType::Rgba | png::ColorType::Indexed => (3, 4),
+    };
+    let (width, height) = (info.width as usize, info.height as usize);
+    let mut mask = Vec::with_capacity(width * height);
+    for row in buf.chunks_exact(info.line_size).take(height) {
+        mask.extend(
+            row.chunks_exact(samples)
+                .take(width)
+                .map(|p| u8::from(p[..colours].iter().any(|&v| v != 0))),
+        );
+    }
+    Ok((mask, width, height))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Writes an 8-bit PNG of `channels` per pixel.
+    fn write_png(path: &Path, width: u32, height: u32, color: png::ColorType, data: &[u8]) {
+        let file = std::fs::File::create(path).unwrap();
+        let mut encoder = png::Encoder::new(std::io::BufWriter::new(file), width, height);
+        encoder.set_color(color);
+        encoder.set_depth(png::BitDepth::Eight);
+        encoder
+            .write_header()
+            .unwrap()
+            .write_image_data(data)
+            .unwrap();
+    }
+
+    #[test]
+    fn non_zero_colour_is_the_object_in_grey_and_rgba_masks_alike() {
+        let dir = tempfile::tempdir().unwrap();
+        let grey = dir.path().join("grey.png");
+        write_png(
+            &grey,
+            3,
+            2,
+            png::ColorType::Grayscale,
+            &[0, 255, 7, 0, 0, 1],
+        );
+        assert_eq!(read_mask(&grey).unwrap(), (vec![0, 1, 1, 0, 0, 1], 3, 2));
+        // Opaque black is background; a transparent red pixel is still the object.
+        let rgba = dir.path().join("rgba.png");
+        let pixels = [0, 0, 0, 255, 200, 0, 0, 0];
+        write_png(&rgba, 2, 1, png::ColorType::Rgba, &pixels);
+        assert_eq!(read_mask(&rgba).unwrap(), (vec![0, 1], 2, 1));
+    }
+
+    #[test]
+    fn a_missing_or_broken_mask_names_the_file() {
+        let dir = tempfile::tempdir().unwrap();
+        let episode = dir.path().join("episode-0001.mcap");
+        assert!(ExternalMasks::find(&episode).is_none());
+        std::fs::create_dir(dir.path().join("episode-0001.masks")).unwrap();
+        let masks = ExternalMasks::find(&episode).unwrap();
+        let e = masks.masks(4, &[(8, 8)]).unwrap_err().to_string();
+        assert!(
+            e.contains("000004.png") && e.contains("docs/demos.md"),
+            "{e}"
+        );
+        std::fs::write(masks.path(0), b"not a png").unwrap();
+        let e = masks.masks(0, &[(8, 8)]).unwrap_err().to_string();
+        assert!(e.contains("000000.png") && e.contains("PNG"), "{e}");
+    }
+}
