@@ -44,6 +44,19 @@ enum Command {
         #[arg(long)]
         seconds: Option<f64>,
     },
+    /// Train the flow predictor or the policy on demo episodes.
+    Train {
+        #[command(subcommand)]
+        model: TrainModel,
+    },
+}
+
+#[derive(Debug, Subcommand)]
+enum TrainModel {
+    /// The object-flow predictor (L_flow, augmentation, held-out Dice/focal/IoU report).
+    Predictor(flowrt_services::train::cli::PredictorArgs),
+    /// The diffusion policy (Eq. 13) on predicted, ground-truth or no flow (BC-0).
+    Policy(flowrt_services::train::cli::PolicyArgs),
 }
 
 #[derive(Debug, Subcommand)]
@@ -112,6 +125,7 @@ fn main() -> ExitCode {
                 }
             }
         }
+        Command::Train { model } => train(&model),
         Command::Up { config, seconds } => {
             init_logging();
             match Config::load(config.as_deref())
@@ -236,6 +250,27 @@ fn with_config(path: Option<&std::path::Path>, run: impl FnOnce(&Config)) -> Exi
         }
         Err(e) => {
             eprintln!("{e}");
+            ExitCode::FAILURE
+        }
+    }
+}
+
+/// Runs a training and prints its report as JSON.
+fn train(model: &TrainModel) -> ExitCode {
+    use flowrt_services::train::cli::{run_policy, run_predictor};
+    let report = match model {
+        TrainModel::Predictor(args) => {
+            run_predictor(args).map(|r| serde_json::to_string_pretty(&r))
+        }
+        TrainModel::Policy(args) => run_policy(args).map(|r| serde_json::to_string_pretty(&r)),
+    };
+    match report {
+        Ok(json) => {
+            println!("{}", json.unwrap_or_default());
+            ExitCode::SUCCESS
+        }
+        Err(e) => {
+            eprintln!("flowrt train: {e}");
             ExitCode::FAILURE
         }
     }

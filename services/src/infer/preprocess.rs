@@ -7,9 +7,9 @@ use fast_image_resize::{FilterType, PixelType, ResizeAlg, ResizeOptions, Resizer
 use flowrt_runtime::msg::{CONTRACT_VERSION, FrameHeader, PixelFormat};
 
 /// ImageNet RGB mean, on a 0..1 scale.
-const MEAN: [f32; 3] = [0.485, 0.456, 0.406];
+pub const MEAN: [f32; 3] = [0.485, 0.456, 0.406];
 /// ImageNet RGB standard deviation.
-const STD: [f32; 3] = [0.229, 0.224, 0.225];
+pub const STD: [f32; 3] = [0.229, 0.224, 0.225];
 
 /// Why a frame cannot be used; the frame is skipped and counted.
 #[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
