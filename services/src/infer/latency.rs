@@ -2,6 +2,7 @@
 
 use std::fmt;
 
+use flowrt_runtime::health::Health;
 use hdrhistogram::Histogram;
 
 /// Percentiles of the latencies recorded so far, ms.
@@ -54,12 +55,15 @@ impl LatencyLog {
         self.histogram.saturating_record(latency_ns.max(1_000));
     }
 
-    /// Logs the summary when a period has passed since the last report.
-    pub fn maybe_report(&mut self, now_ns: u64) {
+    /// Logs the summary, and sends it as the service's status line (`flowrt up` shows the p50),
+    /// when a period has passed since the last report.
+    pub fn maybe_report(&mut self, now_ns: u64, health: &Health) {
         if now_ns >= self.next_report_ns {
             self.next_report_ns = now_ns.saturating_add(self.period_ns);
             if !self.histogram.is_empty() {
-                tracing::info!(service = self.service, latency = %self.summary(), "inference latency");
+                let summary = self.summary();
+                tracing::info!(service = self.service, latency = %summary, "inference latency");
+                health.status(&summary.to_string());
             }
         }
     }

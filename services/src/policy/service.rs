@@ -214,7 +214,7 @@ pub fn run(cfg: &rt_config::Config, mut model: PolicyModel) -> Result<Summary, B
     while !shutdown::requested() {
         health.watchdog();
         inputs.drain(&model)?;
-        latency.maybe_report(now_ns());
+        latency.maybe_report(now_ns(), &health);
         let newest = inputs.agent_window.newest().map(|f| f.header().seq);
         let request_seq = match p.model.trigger {
             Trigger::Request => inputs.pending.take().map(|r| r.seq),

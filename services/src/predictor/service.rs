@@ -125,7 +125,7 @@ pub fn run(cfg: &rt_config::Config, mut model: FlowModel) -> Result<Summary, Bus
                 Trigger::Request => requests.wait(IDLE_WAIT),
                 Trigger::Continuous => frames.wait(IDLE_WAIT),
             })?;
-            latency.maybe_report(now_ns());
+            latency.maybe_report(now_ns(), &health);
             continue;
         };
         let start_ns = now_ns();
@@ -161,7 +161,7 @@ pub fn run(cfg: &rt_config::Config, mut model: FlowModel) -> Result<Summary, Bus
             }
         }
         last_obs_seq = obs_seq;
-        latency.maybe_report(now_ns());
+        latency.maybe_report(now_ns(), &health);
     }
     Ok(Summary {
         flows: flow.sent(),

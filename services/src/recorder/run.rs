@@ -271,7 +271,7 @@ pub fn run(
                 .as_deref()
                 .map_or("recording".to_owned(), |f| format!("STOPPED ({f})"));
             health.status(&format!(
-                "{state}; frames {} lost {lost} unwritten {}",
+                "{state} frames={} lost={lost} unwritten={}",
                 rec.frames_seen, rec.unwritten
             ));
             health.watchdog();

@@ -17,6 +17,7 @@ mod child;
 mod notify;
 mod plan;
 mod preflight;
+mod status;
 mod supervisor;
 
 pub use plan::{Plan, ServiceSpec};

@@ -8,6 +8,7 @@ use std::time::{Duration, Instant};
 
 use super::child::{State, Supervised};
 use super::plan::Plan;
+use super::status::{self, ServiceStatus};
 
 /// How long a stopping service may take before it is killed.
 const STOP_GRACE: Duration = Duration::from_secs(5);
@@ -106,6 +107,9 @@ impl Supervisor {
             }
             std::thread::sleep(POLL);
         }
+        // The last numbers before the stop, on a line of their own.
+        self.supervise_once();
+        self.print_status(started);
         if std::io::stderr().is_terminal() {
             eprintln!();
         }
@@ -183,22 +187,22 @@ impl Supervisor {
     }
 
     fn print_status(&self, started: Instant) {
-        let mut line = format!("[{:>5.0} s]", started.elapsed().as_secs_f64());
-        for c in &self.children {
-            let state = match c.state {
-                State::Starting { .. } => "starting",
-                State::Running { .. } => "up",
-                State::Backoff { .. } => "restarting",
-                State::Stopped => "stopped",
-            };
-            line.push_str(&format!(" | {} {state}", c.spec.name));
-            if c.restarts > 0 {
-                line.push_str(&format!(" (restarts {})", c.restarts));
-            }
-            if let Some(s) = &c.status {
-                line.push_str(&format!(": {s}"));
-            }
-        }
+        let services: Vec<ServiceStatus<'_>> = self
+            .children
+            .iter()
+            .map(|c| ServiceStatus {
+                name: c.spec.name,
+                state: match c.state {
+                    State::Starting { .. } => "starting",
+                    State::Running { .. } => "up",
+                    State::Backoff { .. } => "restarting",
+                    State::Stopped => "stopped",
+                },
+                restarts: c.restarts,
+                status: c.status.as_deref(),
+            })
+            .collect();
+        let line = status::line(started.elapsed().as_secs_f64(), &services);
         if std::io::stderr().is_terminal() {
             eprint!("\r\x1b[2K{line}");
         } else {

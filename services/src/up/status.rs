@@ -1,0 +1,108 @@
+//! The live status line of `flowrt up`, composed from the `key=value` STATUS lines the services
+//! send: what the user watches is the loop (chunks, misses, latencies, drops), not six services.
+
+/// What the line needs of one service.
+pub struct ServiceStatus<'a> {
+    pub name: &'a str,
+    /// "up", "starting", "restarting" or "stopped".
+    pub state: &'a str,
+    pub restarts: u32,
+    /// Its newest STATUS line.
+    pub status: Option<&'a str>,
+}
+
+/// The value of `key=` in a status line.
+fn field<'a>(status: Option<&'a str>, key: &str) -> Option<&'a str> {
+    status?
+        .split_whitespace()
+        .find_map(|t| t.strip_prefix(key)?.strip_prefix('='))
+}
+
+/// `[  12 s] chunks 31 | late 2 starved 0 rejected 0 | servo wake-up p99 240 us ...`; a value a
+/// service did not report (yet) shows as `-`.
+pub fn line(elapsed_s: f64, services: &[ServiceStatus<'_>]) -> String {
+    let of = |name: &str| {
+        services
+            .iter()
+            .find(|s| s.name == name)
+            .and_then(|s| s.status)
+    };
+    let servo = of("servo");
+    let get = |status: Option<&str>, key: &str| field(status, key).unwrap_or("-").to_owned();
+    let dropped: Option<u64> = ["agent_dropped", "hand_dropped"]
+        .iter()
+        .map(|k| field(of("camera"), k)?.parse::<u64>().ok())
+        .sum();
+    let dropped = dropped.map_or("-".to_owned(), |n| n.to_string());
+    let mut line = format!(
+        "[{elapsed_s:>5.0} s] chunks {} | late {} starved {} rejected {} | servo wake-up p99 {} us, missed periods {}, faults {} | inference p50 predictor {} ms, policy {} ms | frames dropped {}, recorder lost {}",
+        get(servo, "chunks"),
+        get(servo, "late"),
+        get(servo, "starved"),
+        get(servo, "rejected"),
+        get(servo, "wake_p99_us"),
+        get(servo, "missed"),
+        get(servo, "faults"),
+        get(of("predictor"), "p50_ms"),
+        get(of("policy"), "p50_ms"),
+        dropped,
+        get(of("recorder"), "lost"),
+    );
+    for s in services {
+        if s.state != "up" || s.restarts > 0 {
+            line.push_str(&format!(" | {} {}", s.name, s.state));
+            if s.restarts > 0 {
+                line.push_str(&format!(" (restarts {})", s.restarts));
+            }
+        }
+    }
+    line
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn up<'a>(name: &'a str, status: &'a str) -> ServiceStatus<'a> {
+        ServiceStatus {
+            name,
+            state: "up",
+            restarts: 0,
+            status: Some(status),
+        }
+    }
+
+    #[test]
+    fn takes_each_number_from_the_service_that_reports_it() {
+        let services = [
+            up(
+                "servo",
+                "ticks=9 chunks=31 late=2 starved=1 rejected=0 faults=0 missed=7 wake_p99_us=240 compute_p99_us=60",
+            ),
+            up(
+                "camera",
+                "ok agent_frames=90 agent_dropped=1 hand_dropped=2",
+            ),
+            up("predictor", "n=10 p50_ms=41.20 p99_ms=60.00 max_ms=61.00"),
+            up("policy", "n=9 p50_ms=120.50 p99_ms=150.00 max_ms=160.00"),
+            up("recorder", "recording frames=180 lost=0 unwritten=0"),
+            ServiceStatus {
+                name: "ursim",
+                state: "restarting",
+                restarts: 1,
+                status: None,
+            },
+        ];
+        assert_eq!(
+            line(12.0, &services),
+            "[   12 s] chunks 31 | late 2 starved 1 rejected 0 | servo wake-up p99 240 us, missed periods 7, faults 0 | inference p50 predictor 41.20 ms, policy 120.50 ms | frames dropped 3, recorder lost 0 | ursim restarting (restarts 1)"
+        );
+    }
+
+    #[test]
+    fn a_value_not_reported_yet_is_a_dash() {
+        let line = line(1.0, &[up("servo", "ticks=3")]);
+        assert!(line.contains("chunks - | late - "), "{line}");
+        assert!(line.contains("frames dropped -,"), "{line}");
+    }
+}
