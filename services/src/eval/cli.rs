@@ -16,7 +16,8 @@ use super::table::{Cell, TableSpec, render};
 /// jerkiness (Eq. 14), late/starved counts per episode and overall.
 #[derive(Debug, clap::Args)]
 pub struct EvalArgs {
-    /// The policy's weights (.safetensors from `flowrt train policy`, or "random").
+    /// The policy's weights (.safetensors from `flowrt train policy`, or "random"), or
+    /// "external": a node of your own answers on the --config's bus namespace (no flowrt-policy).
     #[arg(long, required_unless_present = "table")]
     pub policy: Option<String>,
     /// The predictor's weights (or "random"); without it no predictor runs and the policy sees
@@ -71,7 +72,7 @@ pub fn main(args: EvalArgs) -> Result<(), EvalError> {
         });
     };
     let variant = Variant {
-        policy: Weights::parse("policy", policy)?,
+        policy: parse_policy(policy)?,
         predictor: args
             .predictor
             .as_deref()
@@ -107,7 +108,7 @@ fn run_table(
     let mut cells = spec.measured()?;
     for checkpoint in &spec.checkpoint {
         let variant = Variant {
-            policy: Weights::parse("policy", &checkpoint.policy)?,
+            policy: parse_policy(&checkpoint.policy)?,
             predictor: checkpoint
                 .predictor
                 .as_deref()
@@ -145,6 +146,13 @@ fn run_table(
         write_json(path, &listed)?;
     }
     Ok(())
+}
+
+fn parse_policy(value: &str) -> Result<Option<Weights>, EvalError> {
+    match value {
+        "external" => Ok(None),
+        _ => Weights::parse("policy", value).map(Some),
+    }
 }
 
 fn parse_scenario(name: &str) -> Scenario {

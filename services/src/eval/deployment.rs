@@ -46,11 +46,24 @@ impl Weights {
     }
 }
 
-/// What is evaluated: the policy's weights, and the predictor's (None: no flow at all, BC-0).
+/// What is evaluated.
 #[derive(Debug, Clone, PartialEq, Eq, serde::Serialize)]
 pub struct Variant {
-    pub policy: Weights,
+    /// flowrt-policy's weights; None: a node of the user's own answers the servo's requests
+    /// (`[policy] backend = "external"`, e.g. a Python policy) on the base configuration's bus
+    /// namespace.
+    pub policy: Option<Weights>,
+    /// The predictor's weights; None: no predictor runs and the policy sees no flow (BC-0).
     pub predictor: Option<Weights>,
+}
+
+impl Variant {
+    /// The policy as reports name it: a path, "random" or "external".
+    pub fn policy_name(&self) -> String {
+        self.policy
+            .clone()
+            .map_or_else(|| "external".to_owned(), Into::into)
+    }
 }
 
 /// The configuration of one evaluation run and the two halves of its plan.
@@ -90,8 +103,16 @@ impl Deployment {
         let mut cfg = base.clone();
         cfg.world.task = task;
         cfg.world.scenario = scenario;
-        cfg.policy.backend = PolicyBackend::Rust;
-        cfg.policy.model.weights = variant.policy.clone().into();
+        match &variant.policy {
+            Some(weights) => {
+                cfg.policy.backend = PolicyBackend::Rust;
+                cfg.policy.model.weights = weights.clone().into();
+                // Its own namespace: evaluations, tests and a `flowrt up` share one host.
+                cfg.bus.namespace = format!("eval{}", std::process::id());
+            }
+            // The external node finds the deployment on the namespace it was told.
+            None => cfg.policy.backend = PolicyBackend::External,
+        }
         match &variant.predictor {
             Some(weights) => {
                 cfg.predictor.model.weights = weights.clone().into();
@@ -100,8 +121,7 @@ impl Deployment {
             // No predictor runs: the policy proceeds at once with an all-zero flow.
             None => cfg.policy.flow_deadline_ms = 0.0,
         }
-        // Its own namespace and ports: evaluations, tests and a `flowrt up` share one host.
-        cfg.bus.namespace = format!("eval{}", std::process::id());
+        // Ports of its own: evaluations, tests and a `flowrt up` share one host.
         cfg.robot.rtde_port = free_port()?;
         cfg.robot.dashboard_port = free_port()?;
         cfg.robot.script_port = free_port()?;
@@ -120,10 +140,9 @@ impl Deployment {
                 .filter_map(|n| all.iter().find(|s| s.name == *n).cloned())
                 .collect::<Vec<ServiceSpec>>(),
         };
-        let models = if variant.predictor.is_some() {
-            pick(&["predictor", "policy"])
-        } else {
-            pick(&["policy"])
+        let models = match variant.predictor {
+            Some(_) => pick(&["predictor", "policy"]),
+            None => pick(&["policy"]),
         };
         Ok(Self {
             config,
@@ -171,7 +190,7 @@ mod tests {
 
     fn random() -> Variant {
         Variant {
-            policy: Weights::Random,
+            policy: Some(Weights::Random),
             predictor: Some(Weights::Random),
         }
     }
@@ -200,12 +219,26 @@ mod tests {
     #[test]
     fn without_a_predictor_the_policy_runs_without_waiting_for_flow() {
         let bc0 = Variant {
-            policy: Weights::Random,
+            policy: Some(Weights::Random),
             predictor: None,
         };
         let d = Deployment::new(&Config::embedded(), &bc0, 1, Scenario::Seen).unwrap();
         assert_eq!(names(&d.models), ["policy"]);
         assert_eq!(d.config.policy.flow_deadline_ms, 0.0);
+        assert_ne!(d.config.bus.namespace, Config::embedded().bus.namespace);
+    }
+
+    #[test]
+    fn an_external_policy_starts_no_flowrt_policy_and_keeps_the_namespace() {
+        let external = Variant {
+            policy: None,
+            predictor: Some(Weights::Random),
+        };
+        let base = Config::from_toml_str("[bus]\nnamespace = \"mine\"\n", "t").unwrap();
+        let d = Deployment::new(&base, &external, 1, Scenario::Seen).unwrap();
+        assert_eq!(names(&d.models), ["predictor"]);
+        assert_eq!(d.config.bus.namespace, "mine");
+        assert_eq!(external.policy_name(), "external");
     }
 
     #[test]

@@ -91,7 +91,7 @@ pub struct EvalReport {
     pub task: u32,
     /// `seen` or `unseen`.
     pub scenario: String,
-    /// The policy's weights (a path or "random").
+    /// The policy's weights (a path or "random"), or "external".
     pub policy: String,
     /// The predictor's weights; null: no predictor (BC-0, the policy sees no flow).
     pub predictor: Option<String>,

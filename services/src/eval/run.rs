@@ -110,7 +110,7 @@ pub fn evaluate(
     Ok(EvalReport {
         task: plan.task,
         scenario: scenario_name(plan.scenario).to_owned(),
-        policy: plan.variant.policy.clone().into(),
+        policy: plan.variant.policy_name(),
         predictor: plan.variant.predictor.clone().map(Into::into),
         time_limit_s: plan.time_limit.as_secs_f64(),
         models_start_s: models_start.as_secs_f64(),
