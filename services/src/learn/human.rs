@@ -22,6 +22,10 @@ pub enum HumanDemoError {
     World(#[from] WorldError),
     #[error(transparent)]
     Record(#[from] RecordError),
+    #[error(
+        "--behavior {value:?} is not a human behaviour: use grasp-carry, flick, slide, fast-push, or mixed to cycle through them"
+    )]
+    Behavior { value: String },
     #[error("cannot create the demo directory {dir}: {source}")]
     OutDir {
         dir: PathBuf,
@@ -55,8 +59,49 @@ pub struct HumanEpisode {
     pub frames: u64,
 }
 
-/// Makes every episode of `demos`, at the camera size, rate and recorder settings of `cfg`.
-pub fn generate(cfg: &Config, demos: &HumanDemos) -> Result<Vec<HumanEpisode>, HumanDemoError> {
+impl HumanDemos {
+    /// The demos of `flowrt demos --embodiment human`: `behavior` is one of the human behaviours,
+    /// or `mixed` to cycle through them all.
+    pub fn parse_behavior(behavior: &str) -> Result<Option<Behavior>, HumanDemoError> {
+        match behavior {
+            "mixed" => Ok(None),
+            b => b.parse().map(Some).map_err(|_| HumanDemoError::Behavior {
+                value: b.to_owned(),
+            }),
+        }
+    }
+}
+
+/// `flowrt demos --embodiment human`: makes the episodes, one printed line each and a total.
+pub fn run(cfg: &Config, demos: &HumanDemos) -> Result<Vec<HumanEpisode>, HumanDemoError> {
+    let episodes = generate(cfg, demos, |e| {
+        println!(
+            "{} success={} demo_s={:.2} frames={} behavior={} manipulator={}",
+            e.path.display(),
+            e.success,
+            e.demo_s,
+            e.frames,
+            e.behavior,
+            e.tool.name()
+        );
+    })?;
+    let n = episodes.len().max(1) as f64;
+    println!(
+        "{}/{} human episodes succeeded, {:.2} s on average",
+        episodes.iter().filter(|e| e.success).count(),
+        episodes.len(),
+        episodes.iter().map(|e| e.demo_s).sum::<f64>() / n
+    );
+    Ok(episodes)
+}
+
+/// Makes every episode of `demos`, at the camera size, rate and recorder settings of `cfg`,
+/// calling `done` after each.
+pub fn generate(
+    cfg: &Config,
+    demos: &HumanDemos,
+    mut done: impl FnMut(&HumanEpisode),
+) -> Result<Vec<HumanEpisode>, HumanDemoError> {
     std::fs::create_dir_all(&demos.out).map_err(|source| HumanDemoError::OutDir {
         dir: demos.out.clone(),
         source,
@@ -79,7 +124,9 @@ pub fn generate(cfg: &Config, demos: &HumanDemos) -> Result<Vec<HumanEpisode>, H
             let out = demos
                 .out
                 .join(format!("human-{}-{seed:05}.mcap", behavior.name()));
-            record(cfg, demos, behavior, tool, seed, &out)
+            let episode = record(cfg, demos, behavior, tool, seed, &out)?;
+            done(&episode);
+            Ok(episode)
         })
         .collect()
 }
