@@ -79,12 +79,21 @@ impl Section for Servo {
             lookahead_time_s: r.float("lookahead_time_s", 0.1, 0.03..=0.2),
             gain: r.float("gain", 300.0, 100.0..=2000.0),
             clock: r.choice("clock", Clock::Local),
+            // Limits of the norms (each Ruckig axis gets 1/sqrt 3 of them). The paper states none.
+            // Velocity: Diffusion Policy's UR deployment caps the TCP at 0.25 m/s. Acceleration
+            // and jerk: a chunk from rest must catch up with waypoints already due (the first is
+            // due ~40 ms after a 60 ms inference) within its h_e window, or the next chunk,
+            // anchored where the arm lags, inherits the catch-up and overshoots. 3 m/s^2 and
+            // 200 m/s^3 (a 15 ms jerk phase) do that for streams up to 10 mm per 100 ms action
+            // (0.1 m/s); 1.5 and 15 lagged for ~6 chunks at 5 mm. Still far below the
+            // piecewise-linear (unbounded) command Diffusion Policy sends through servoL.
             max_lin_vel_m_s: r.float("max_lin_vel_m_s", 0.25, 1e-3..=3.0),
-            max_lin_acc_m_s2: r.float("max_lin_acc_m_s2", 1.5, 1e-3..=15.0),
-            max_lin_jerk_m_s3: r.float("max_lin_jerk_m_s3", 15.0, 1e-2..=1000.0),
+            max_lin_acc_m_s2: r.float("max_lin_acc_m_s2", 3.0, 1e-3..=15.0),
+            max_lin_jerk_m_s3: r.float("max_lin_jerk_m_s3", 200.0, 1e-2..=1000.0),
+            // Rotation alike: 200 rad/s^3 catches up from rest for 0.02 rad per action.
             max_rot_vel_rad_s: r.float("max_rot_vel_rad_s", 1.0, 1e-3..=3.2),
             max_rot_acc_rad_s2: r.float("max_rot_acc_rad_s2", 4.0, 1e-3..=40.0),
-            max_rot_jerk_rad_s3: r.float("max_rot_jerk_rad_s3", 40.0, 1e-2..=4000.0),
+            max_rot_jerk_rad_s3: r.float("max_rot_jerk_rad_s3", 200.0, 1e-2..=4000.0),
             max_step_m: r.float("max_step_m", 0.03, 1e-4..=0.5),
             max_step_rad: r.float("max_step_rad", 0.2, 1e-4..=3.2),
             workspace_min_m: r.floats("workspace_min_m", [-0.5, -0.9, 0.0], -2.0..=2.0),

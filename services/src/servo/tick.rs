@@ -294,3 +294,107 @@ fn sched_events(out: &flowrt_runtime::schedule::TickOutput) -> [ServoEvent; MAX_
     events[..out.events().len()].copy_from_slice(out.events());
     events
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use flowrt_runtime::schedule::{compose, delta_rotation};
+
+    const HOME: [f64; 6] = [0.13, -0.49, 0.39, 0.0, 3.14, 0.0];
+    const PERIOD_NS: u64 = 2_000_000;
+    /// The producer answers each request 60 ms later, observed when the request was made.
+    const LATENCY_TICKS: u64 = 30;
+
+    /// Worst distance `[m]` + angle `[rad]` between a waypoint and the command meant for its due
+    /// time (each tick commands where to be one period later), over the chunks after the first,
+    /// for a stream of `action` from rest, on the default limits with an arm that follows exactly.
+    fn worst_miss_after_the_first_chunk(action: [f64; 7]) -> f64 {
+        let cfg = Config::embedded();
+        assert_eq!(cfg.servo.period_ns(), PERIOD_NS);
+        let mut tick = ServoTick::new(&cfg, TcpPose::from_ur(HOME), 0.0).unwrap();
+        let mut sample = RobotSample {
+            actual_tcp_pose: HOME,
+            robot_mode: 7,
+            safety_mode: 1,
+            runtime_state: 2,
+            safety_status_bits: 1,
+            ..RobotSample::default()
+        };
+        let mut now_ns = 1_000_000_000;
+        let mut in_flight: Vec<(u64, ActionChunk)> = Vec::new();
+        // (chunk, action index) -> the waypoint, composed from the pose at t_obs, and when due
+        let mut waypoints = std::collections::BTreeMap::new();
+        // (the time it is meant for, pose, the (chunk, action index) it heads for)
+        let mut commanded: Vec<(u64, TcpPose, (u64, usize))> = Vec::new();
+        let mut next_id = 1;
+        for _ in 0..1_250 {
+            now_ns += PERIOD_NS;
+            let due = in_flight.iter().position(|(at, _)| *at <= now_ns);
+            let chunk = due.map(|i| in_flight.remove(i).1);
+            let out = tick.update(&TickInput {
+                now_ns,
+                sample: &sample,
+                sample_host_ns: now_ns,
+                link_up: true,
+                chunk: chunk.as_ref(),
+            });
+            assert!(
+                out.events()
+                    .iter()
+                    .all(|e| e.kind != EventKind::Late.code())
+            );
+            if let Some(r) = out.infer_request {
+                let mut c = ActionChunk {
+                    chunk_id: next_id,
+                    t_obs_ns: now_ns,
+                    dt_ns: cfg.cadence.action_dt_ns(),
+                    ..ActionChunk::default()
+                };
+                c.timing.request_seq = r.seq;
+                let mut pose = TcpPose::from_ur(sample.actual_tcp_pose);
+                let d_m = glam::DVec3::from_slice(&action[..3]);
+                let dq = delta_rotation([action[3], action[4], action[5]], cfg.robot.rotation);
+                for k in 0..cfg.cadence.h_a as usize {
+                    c.push(action).unwrap();
+                    pose = compose(&pose, d_m, dq, cfg.robot.action_frame);
+                    waypoints.insert((next_id, k), (pose, c.due_ns(k)));
+                }
+                next_id += 1;
+                in_flight.push((now_ns + LATENCY_TICKS * PERIOD_NS, c));
+            }
+            let s = out.state;
+            let running = (s.chunk_id, s.action_index as usize);
+            commanded.push((now_ns + PERIOD_NS, TcpPose::from_ur(s.target_pose), running));
+            sample.actual_tcp_pose = out.command.target;
+        }
+        let ran: std::collections::BTreeSet<(u64, usize)> = commanded.iter().map(|c| c.2).collect();
+        assert!(ran.len() > 20, "only {} actions ran", ran.len());
+        let mut worst = 0.0f64;
+        let end_ns = commanded.last().unwrap().0;
+        for (id_k, &(wp, due_ns)) in waypoints.range((2, 0)..) {
+            if !ran.contains(id_k) || due_ns > end_ns {
+                continue; // skipped (due too soon), beyond the h_e window or the run
+            }
+            let miss = commanded
+                .iter()
+                .filter(|c| c.0.abs_diff(due_ns) <= PERIOD_NS)
+                .map(|c| {
+                    (c.1.position_m - wp.position_m).length()
+                        + c.1.orientation.angle_between(wp.orientation)
+                })
+                .fold(f64::INFINITY, f64::min);
+            worst = worst.max(miss);
+        }
+        worst
+    }
+
+    #[test]
+    fn default_limits_catch_up_within_the_first_chunk_from_rest() {
+        // 10 mm and 20 mrad per 100 ms action, the rt-config defaults' claim (-x: 6 chunks stay in
+        // the workspace box).
+        let translation = worst_miss_after_the_first_chunk([-0.01, 0.0, 0.0, 0.0, 0.0, 0.0, 0.04]);
+        assert!(translation < 1e-4, "missed a waypoint by {translation} m");
+        let rotation = worst_miss_after_the_first_chunk([0.0, 0.0, 0.0, 0.0, 0.0, 0.02, 0.04]);
+        assert!(rotation < 1e-4, "missed a waypoint by {rotation} rad");
+    }
+}
