@@ -75,8 +75,9 @@ pub fn read_mask(path: &Path) -> Result<(Vec<u8>, usize, usize), DatasetError> {
         png::ColorType::Grayscale => (1, 1),
         png::ColorType::GrayscaleAlpha => (1, 2),
         png::ColorType::Rgb => (3, 3),
-        // Indexed images come out as RGB(A) after normalize_to_color8.
-        png::ColorType::Rgba | png::ColorType::Indexed => (3, 4),
+        png::ColorType::Rgba => (3, 4),
+        // normalize_to_color8 expands a palette to RGB(A), so this is never the output.
+        png::ColorType::Indexed => (1, 1),
     };
     let (width, height) = (info.width as usize, info.height as usize);
     let mut mask = Vec::with_capacity(width * height);
@@ -94,12 +95,21 @@ pub fn read_mask(path: &Path) -> Result<(Vec<u8>, usize, usize), DatasetError> {
 mod tests {
     use super::*;
 
-    /// Writes an 8-bit PNG of `channels` per pixel.
-    fn write_png(path: &Path, width: u32, height: u32, color: png::ColorType, data: &[u8]) {
+    /// Writes a PNG of `color` and `depth`, with `palette` for an indexed one.
+    fn write_png(
+        path: &Path,
+        (width, height): (u32, u32),
+        (color, depth): (png::ColorType, png::BitDepth),
+        palette: Option<Vec<u8>>,
+        data: &[u8],
+    ) {
         let file = std::fs::File::create(path).unwrap();
         let mut encoder = png::Encoder::new(std::io::BufWriter::new(file), width, height);
         encoder.set_color(color);
-        encoder.set_depth(png::BitDepth::Eight);
+        encoder.set_depth(depth);
+        if let Some(p) = palette {
+            encoder.set_palette(p);
+        }
         encoder
             .write_header()
             .unwrap()
@@ -108,22 +118,30 @@ mod tests {
     }
 
     #[test]
-    fn non_zero_colour_is_the_object_in_grey_and_rgba_masks_alike() {
+    fn non_zero_colour_is_the_object_in_every_png_format() {
+        use png::{BitDepth, ColorType};
         let dir = tempfile::tempdir().unwrap();
-        let grey = dir.path().join("grey.png");
-        write_png(
-            &grey,
-            3,
-            2,
-            png::ColorType::Grayscale,
-            &[0, 255, 7, 0, 0, 1],
+        let file = |name: &str| dir.path().join(name);
+        let grey = (ColorType::Grayscale, BitDepth::Eight);
+        write_png(&file("g.png"), (3, 2), grey, None, &[0, 255, 7, 0, 0, 1]);
+        assert_eq!(
+            read_mask(&file("g.png")).unwrap(),
+            (vec![0, 1, 1, 0, 0, 1], 3, 2)
         );
-        assert_eq!(read_mask(&grey).unwrap(), (vec![0, 1, 1, 0, 0, 1], 3, 2));
+        // 16 bits: 0x0100 keeps its high byte when stripped to 8 bits.
+        let deep = (ColorType::Grayscale, BitDepth::Sixteen);
+        write_png(&file("g16.png"), (2, 1), deep, None, &[0, 0, 1, 0]);
+        assert_eq!(read_mask(&file("g16.png")).unwrap(), (vec![0, 1], 2, 1));
         // Opaque black is background; a transparent red pixel is still the object.
-        let rgba = dir.path().join("rgba.png");
+        let rgba = (ColorType::Rgba, BitDepth::Eight);
         let pixels = [0, 0, 0, 255, 200, 0, 0, 0];
-        write_png(&rgba, 2, 1, png::ColorType::Rgba, &pixels);
-        assert_eq!(read_mask(&rgba).unwrap(), (vec![0, 1], 2, 1));
+        write_png(&file("rgba.png"), (2, 1), rgba, None, &pixels);
+        assert_eq!(read_mask(&file("rgba.png")).unwrap(), (vec![0, 1], 2, 1));
+        // A palette of black and red, indices 1 0 1.
+        let indexed = (ColorType::Indexed, BitDepth::Eight);
+        let palette = Some(vec![0, 0, 0, 255, 0, 0]);
+        write_png(&file("p.png"), (3, 1), indexed, palette, &[1, 0, 1]);
+        assert_eq!(read_mask(&file("p.png")).unwrap(), (vec![1, 0, 1], 3, 1));
     }
 
     #[test]
