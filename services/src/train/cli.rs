@@ -141,6 +141,7 @@ fn load_demos(dirs: &[PathBuf], options: &LoadOptions) -> Result<Vec<Episode>, T
 /// `flowrt train predictor`.
 pub fn run_predictor(args: &PredictorArgs) -> Result<predictor::Report, TrainError> {
     let c = &args.common;
+    super::prepare_out(&c.out)?;
     let cfg = deployment(c)?;
     let dev = device(&c.device)?;
     let model = c.preset.predictor();
@@ -168,6 +169,18 @@ pub fn run_predictor(args: &PredictorArgs) -> Result<predictor::Report, TrainErr
 /// `flowrt train policy`.
 pub fn run_policy(args: &PolicyArgs) -> Result<policy::Report, TrainError> {
     let c = &args.common;
+    let predictor = match (args.flow, &args.predictor) {
+        (FlowSource::Predicted, None) => {
+            return Err(TrainError::Option {
+                flag: "--predictor",
+                value: String::new(),
+                reason: "--flow predicted (the default) needs the trained predictor's weights; or pass --flow ground-truth|none".into(),
+            });
+        }
+        (FlowSource::Predicted, Some(path)) => Some(path),
+        _ => None,
+    };
+    super::prepare_out(&c.out)?;
     let cfg = deployment(c)?;
     let dev = device(&c.device)?;
     let (model, px) = c.preset.policy();
@@ -176,15 +189,10 @@ pub fn run_policy(args: &PolicyArgs) -> Result<policy::Report, TrainError> {
     options.hand_hw = Some((px, px));
     options.embodiment = Some(Embodiment::Robot);
     let episodes = load_demos(&c.data, &options)?;
-    let flows = match args.flow {
-        FlowSource::GroundTruth => Flows::GroundTruth,
-        FlowSource::None => Flows::Zero,
-        FlowSource::Predicted => {
-            let path = args.predictor.as_ref().ok_or_else(|| TrainError::Option {
-                flag: "--predictor",
-                value: String::new(),
-                reason: "--flow predicted needs the trained predictor's weights".into(),
-            })?;
+    let flows = match predictor {
+        None if args.flow == FlowSource::GroundTruth => Flows::GroundTruth,
+        None => Flows::Zero,
+        Some(path) => {
             let mut at_predictor = options.clone();
             at_predictor.agent_hw = predictor_cfg.image_size;
             at_predictor.hand_hw = None;

@@ -81,6 +81,17 @@ pub fn device(name: &str) -> Result<Device, TrainError> {
     }
 }
 
+/// Creates the folder `out` goes into, before hours are spent on what it will hold.
+pub fn prepare_out(out: &Path) -> Result<(), TrainError> {
+    match out.parent().filter(|p| !p.as_os_str().is_empty()) {
+        Some(dir) => std::fs::create_dir_all(dir).map_err(|source| TrainError::Write {
+            path: dir.to_owned(),
+            source,
+        }),
+        None => Ok(()),
+    }
+}
+
 /// `<out without .safetensors><suffix>`, next to `out`.
 pub fn sibling(out: &Path, suffix: &str) -> PathBuf {
     let name = out.file_name().map_or_else(String::new, |n| {
