@@ -74,6 +74,26 @@ fn the_time_limit_ends_an_unsuccessful_episode_and_the_report_names_its_measures
         None => format!("jerkiness: n/a ({} executed actions", e.executed_actions),
     };
     assert!(printed.contains(&expected), "{printed} vs {expected}");
+
+    // `--table` reads the report back into its cell; the cells nothing measured say n/a.
+    let table = dir.path().join("table.toml");
+    let listing = format!(
+        "episodes = 1\n[[report]]\nmethod = \"of\"\nfile = \"{}\"\n",
+        json.display()
+    );
+    std::fs::write(&table, listing).unwrap();
+    let out = command("flowrt")
+        .args(["eval", "--table"])
+        .arg(&table)
+        .output()
+        .unwrap();
+    let printed = String::from_utf8_lossy(&out.stdout);
+    assert!(out.status.success(), "{printed}");
+    assert!(
+        printed.contains("| OF (robot demos) | 0/1 (0%), J ")
+            && printed.contains("| BC-0 | n/a | n/a |"),
+        "{printed}"
+    );
 }
 
 #[test]
