@@ -10,6 +10,7 @@ use std::process::{ExitStatus, Stdio};
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
+use flowrt_runtime::msg::EventKind;
 use flowrt_runtime::time::now_ns;
 use iceoryx2::prelude::*;
 
@@ -514,4 +515,18 @@ impl Reaction {
             .unwrap_or_else(|e| panic!("opening {}: {e}", path.display()));
         writeln!(f, "{line}").expect("appending a reaction");
     }
+}
+
+/// Whether an action of a chunk was executed in a state published after `t_ns`.
+pub fn moving_after(o: &Observer, t_ns: u64) -> bool {
+    o.states
+        .iter()
+        .any(|p| p.publish_ns > t_ns && p.state.action_index != u32::MAX)
+}
+
+/// Position in `events` of the first event of `kind` published after `t_ns`.
+pub fn first_after(o: &Observer, t_ns: u64, kind: EventKind) -> Option<usize> {
+    o.events
+        .iter()
+        .position(|e| e.t_ns > t_ns && e.kind == kind.code())
 }

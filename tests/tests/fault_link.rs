@@ -1,0 +1,222 @@
+//! Fault injection (issue 9): the RTDE link between the real flowrt-servo and flowrt-ursim goes
+//! bad (the simulator's control channel adds delay and jitter, drops packages, freezes the
+//! stream, closes the connection, refuses new ones) while a scripted producer keeps chunks
+//! coming. Faults the servo can live with ride through without a fault; the others end in
+//! `Fault(LinkLost)`, the arm stopped by the robot program's watchdog (seen from the controller's
+//! side, not from the servo's stale state), and motion resumes on fresh state and a fresh chunk.
+//! Backoff and resumption after a closed link are pinned in `servo_faults.rs`. Reaction times go
+//! to `target/fault-reactions.jsonl`.
+
+use std::time::Duration;
+
+use flowrt_runtime::msg::{EventKind, Reason};
+use flowrt_runtime::time::now_ns;
+use flowrt_tests::fault::{ArmWatch, Reaction, first_after, moving_after};
+use flowrt_tests::servo::{Producer, Rig};
+
+const ACTION: [f64; 7] = [0.002, -0.001, 0.0, 0.0, 0.0, 0.0, 0.04];
+
+/// The rig of these tests: the servo moving on a scripted stream for a while, the controller watched.
+fn moving(test: &str) -> (Rig, Producer, ArmWatch) {
+    let mut rig = Rig::start(test, "", &[]);
+    let watch = ArmWatch::start(rig.sim.control);
+    let mut producer = Producer::new(Duration::from_millis(60), ACTION);
+    rig.run_for(Duration::from_millis(1500), Some(&mut producer));
+    assert!(moving_after(&rig, 0), "no motion before the fault");
+    (rig, producer, watch)
+}
+
+/// How far the controller's clock lags the host's in the servo's states after `from_ns`, on
+/// average (`host_ns - controller_time_s`, up to a constant) `[ms]`.
+fn state_lag_ms(rig: &Rig, from_ns: u64, to_ns: u64) -> f64 {
+    let lags: Vec<f64> = rig
+        .states
+        .iter()
+        .filter(|p| p.publish_ns >= from_ns && p.publish_ns < to_ns)
+        .map(|p| p.state.host_ns as f64 * 1e-6 - p.state.controller_time_s * 1e3)
+        .collect();
+    assert!(lags.len() > 100, "too few states to measure a lag");
+    lags.iter().sum::<f64>() / lags.len() as f64
+}
+
+/// The link fault was reported, the arm came to rest on the controller, nothing moved until the
+/// fault cleared, and motion resumed after it; returns the index of the `Fault` event.
+fn stops_then_resumes(
+    rig: &mut Rig,
+    producer: &mut Producer,
+    watch: &ArmWatch,
+    t0: u64,
+    heal: impl FnOnce(&Rig),
+) -> (usize, u64) {
+    rig.until(
+        Duration::from_secs(5),
+        "the link fault",
+        Some(producer),
+        |r| r.has(EventKind::Fault),
+    );
+    let fault_at = first_after(rig, 0, EventKind::Fault).expect("the event");
+    assert_eq!(
+        rig.events[fault_at].reason,
+        Reason::LinkLost.code(),
+        "{:?}",
+        rig.kinds()
+    );
+    let rest_ns = watch.at_rest_after(t0, Duration::from_secs(5));
+    rig.run_for(Duration::from_millis(600), Some(producer));
+    assert!(
+        !rig.has(EventKind::FaultCleared),
+        "the fault cleared while the link was still bad: {:?}",
+        rig.kinds()
+    );
+    let held = watch.max_speed(rest_ns, now_ns());
+    assert!(
+        held < 1e-3,
+        "the arm moved at {held} m/s while the link was bad"
+    );
+    heal(rig);
+    rig.until(
+        Duration::from_secs(15),
+        "the fault clearing",
+        Some(producer),
+        |r| r.has(EventKind::FaultCleared),
+    );
+    let cleared_at =
+        first_after(rig, rig.events[fault_at].t_ns, EventKind::FaultCleared).expect("the event");
+    rig.until(Duration::from_secs(5), "resumed", Some(producer), |r| {
+        r.has(EventKind::Resumed)
+    });
+    let resumed_at =
+        first_after(rig, rig.events[cleared_at].t_ns - 1, EventKind::Resumed).expect("the event");
+    rig.run_for(Duration::from_millis(500), Some(producer));
+    assert!(
+        moving_after(rig, rig.events[resumed_at].t_ns),
+        "no motion after resuming"
+    );
+    // Fresh state: nothing published after the clearing predates the fault.
+    let t = rig.events[cleared_at].t_ns;
+    assert!(
+        rig.states
+            .iter()
+            .filter(|p| p.publish_ns >= t)
+            .all(|p| p.state.host_ns > rig.events[fault_at].t_ns),
+        "a state from before the fault was acted on after it"
+    );
+    (fault_at, rest_ns)
+}
+
+/// Fault: every RTDE package from the controller delayed by 30 ms plus up to 20 ms of jitter.
+/// Expected: rides through (well inside the 200 ms watchdog): no fault, no starvation, chunks
+/// keep being accepted and executed; the lag shows in `robot/state` (host time against the
+/// controller's clock). Measures: the added lag of the states.
+#[test]
+fn delay_and_jitter_within_the_watchdog_ride_through() {
+    let (mut rig, mut producer, _watch) = moving("link_delay");
+    let before = now_ns();
+    rig.run_for(Duration::from_millis(500), Some(&mut producer));
+    let t0 = now_ns();
+    let accepted_before = rig.of(EventKind::Accepted).len();
+    assert_eq!(rig.sim.control("delay 30 20"), "ok");
+    rig.run_for(Duration::from_millis(300), Some(&mut producer));
+    let settled = now_ns();
+    rig.run_for(Duration::from_secs(2), Some(&mut producer));
+    let lag_ms = state_lag_ms(&rig, settled, now_ns()) - state_lag_ms(&rig, before, t0);
+    assert_eq!(rig.sim.control("delay 0"), "ok");
+    rig.run_for(Duration::from_millis(300), Some(&mut producer));
+    assert!(rig.stop().success());
+
+    assert!(
+        !rig.has(EventKind::Fault) && !rig.has(EventKind::Starved),
+        "{:?}",
+        rig.kinds()
+    );
+    let accepted = rig.of(EventKind::Accepted).len() - accepted_before;
+    assert!(accepted >= 4, "{accepted} chunks accepted while delayed");
+    assert!(
+        (25.0..200.0).contains(&lag_ms),
+        "the states lag by {lag_ms} ms more (30 ms + jitter added)"
+    );
+    println!("state lag added by the delay: {lag_ms:.1} ms");
+    Reaction::new(
+        "RTDE delay 30 ms + jitter 20 ms",
+        "fault_link::delay_and_jitter_within_the_watchdog_ride_through",
+    )
+    .expected("rides through: no fault, no starvation; reaction = the state lag it adds")
+    .measured(0, (lag_ms * 1e6) as u64)
+    .append();
+}
+
+/// Fault: 40 dropped state packages (80 ms), then 1000 (2 s, beyond the 200 ms watchdog).
+/// Expected: the short loss rides through (no fault); the long one is a lost link: `Fault
+/// (LinkLost)`, the arm stopped by the program's watchdog, then reconnection and motion again
+/// once packages flow. Measures: drop -> `Fault` and -> at rest.
+#[test]
+fn dropped_packages_ride_through_below_the_watchdog_and_stop_the_arm_above_it() {
+    let (mut rig, mut producer, watch) = moving("link_drop");
+    let dropped = rig.sim.counter("data_dropped");
+    assert_eq!(rig.sim.control("drop 40"), "ok");
+    rig.run_for(Duration::from_millis(800), Some(&mut producer));
+    assert_eq!(rig.sim.counter("data_dropped") - dropped, 40);
+    assert!(
+        !rig.has(EventKind::Fault) && !rig.has(EventKind::Starved),
+        "80 ms of lost packages did not ride through: {:?}",
+        rig.kinds()
+    );
+    let t0 = now_ns();
+    assert_eq!(rig.sim.control("drop 1000"), "ok");
+    // The drops end by themselves: the link heals without help.
+    let (fault_at, rest_ns) = stops_then_resumes(&mut rig, &mut producer, &watch, t0, |_| {});
+    Reaction::new(
+        "RTDE packages dropped for 2 s",
+        "fault_link::dropped_packages_ride_through_below_the_watchdog_and_stop_the_arm_above_it",
+    )
+    .expected("Fault(LinkLost) after servo.watchdog_ms (200 ms) of silence; arm stopped by the program watchdog")
+    .measured(t0, rig.events[fault_at].t_ns.max(rest_ns))
+    .append();
+    assert!(rig.stop().success());
+}
+
+/// Fault: the controller's output stream freezes (the connection stays open, nothing arrives).
+/// Expected: `Fault(LinkLost)` once the silence passes the watchdog, the arm stopped, nothing
+/// moves while frozen; after the thaw the servo reconnects and resumes on fresh state and a fresh
+/// chunk. Measures: freeze -> `Fault` and -> at rest.
+#[test]
+fn a_frozen_stream_stops_the_arm_and_motion_resumes_after_the_thaw() {
+    let (mut rig, mut producer, watch) = moving("link_freeze");
+    let t0 = now_ns();
+    assert_eq!(rig.sim.control("freeze on"), "ok");
+    let (fault_at, rest_ns) = stops_then_resumes(&mut rig, &mut producer, &watch, t0, |r| {
+        assert_eq!(r.sim.control("freeze off"), "ok");
+    });
+    Reaction::new(
+        "RTDE stream frozen",
+        "fault_link::a_frozen_stream_stops_the_arm_and_motion_resumes_after_the_thaw",
+    )
+    .expected("Fault(LinkLost) after servo.watchdog_ms (200 ms) of silence; arm stopped by the program watchdog")
+    .measured(t0, rig.events[fault_at].t_ns.max(rest_ns))
+    .append();
+    assert!(rig.stop().success());
+}
+
+/// Fault: the controller closes the RTDE connection and refuses new ones for a while.
+/// Expected: `Fault(LinkLost)` at once (the socket says so), the arm stopped by the program's
+/// watchdog while the servo retries with backoff (`servo_faults.rs` pins the backoff), motion
+/// again after the refusals end. Measures: close -> `Fault` and -> at rest.
+#[test]
+fn a_closed_and_refused_link_stops_the_arm_on_the_controller() {
+    let (mut rig, mut producer, watch) = moving("link_close");
+    assert_eq!(rig.sim.control("refuse on"), "ok");
+    let t0 = now_ns();
+    assert_eq!(rig.sim.control("close"), "ok");
+    let (fault_at, rest_ns) = stops_then_resumes(&mut rig, &mut producer, &watch, t0, |r| {
+        assert!(r.sim.counter("refused") >= 1, "the servo never retried");
+        assert_eq!(r.sim.control("refuse off"), "ok");
+    });
+    Reaction::new(
+        "RTDE connection closed, reconnection refused",
+        "fault_link::a_closed_and_refused_link_stops_the_arm_on_the_controller",
+    )
+    .expected("Fault(LinkLost) at once; arm stopped by the program watchdog (200 ms); reconnect with backoff")
+    .measured(t0, rig.events[fault_at].t_ns.max(rest_ns))
+    .append();
+    assert!(rig.stop().success());
+}
