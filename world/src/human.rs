@@ -347,10 +347,7 @@ impl HumanDemo {
     /// Behind the object, low, a quick strike that sends it sliding toward `target`, then up.
     fn flick(&mut self, object: &ObjectState, target: Vec2) {
         let (xy, dir, distance) = heading(object, target);
-        let reach_m = extent_m(object, dir) + FINGER_HALF_X_M;
-        let behind = self.behind(xy, dir, reach_m + 0.03);
-        self.reach(behind);
-        self.move_to(behind.at(behind.xy_m, PUSH_Z_M), 0.12..0.18);
+        let (behind, reach_m) = self.lower_behind(object, dir, 0.03);
         let strike = xy - dir * (reach_m + 0.008);
         self.move_to(behind.at(strike, PUSH_Z_M), 0.06..0.08);
         let error_rad = self.rng.random_range(-0.05..=0.05f32);
@@ -395,11 +392,8 @@ impl HumanDemo {
 
     /// Behind the object, low, one fast push that stops where the object should, then up.
     fn fast_push(&mut self, object: &ObjectState, target: Vec2) {
-        let (xy, dir, distance) = heading(object, target);
-        let reach_m = extent_m(object, dir) + FINGER_HALF_X_M;
-        let behind = self.behind(xy, dir, reach_m + 0.035);
-        self.reach(behind);
-        self.move_to(behind.at(behind.xy_m, PUSH_Z_M), 0.12..0.18);
+        let (_, dir, distance) = heading(object, target);
+        let (behind, reach_m) = self.lower_behind(object, dir, 0.035);
         let end = target - dir * reach_m + self.jitter(0.004);
         let push_s = ((distance + 0.035) / self.rng.random_range(0.28..0.40)).max(0.25);
         self.queue.push_back(Segment::Move {
@@ -409,14 +403,26 @@ impl HumanDemo {
         self.move_to(behind.at(end, HOVER_Z_M), 0.1..0.14);
     }
 
-    /// The hand over the point `distance_m` before `xy` along `dir`, fingers side by side across it.
-    fn behind(&self, xy: Vec2, dir: Vec2, distance_m: f32) -> HandPose {
-        HandPose {
-            xy_m: xy - dir * distance_m,
+    /// Over to `standoff_m` behind the object's face that looks away from `dir`, fingers side by
+    /// side across `dir`, and down to pushing height. Returns that pose and how far the fingers'
+    /// centres are from the object's centre when they touch the face.
+    fn lower_behind(
+        &mut self,
+        object: &ObjectState,
+        dir: Vec2,
+        standoff_m: f32,
+    ) -> (HandPose, f32) {
+        let reach_m = extent_m(object, dir) + FINGER_HALF_X_M;
+        let xy = Vec2::from(object.xy_m()) - dir * (reach_m + standoff_m);
+        let behind = HandPose {
+            xy_m: xy,
             z_m: HOVER_Z_M,
             yaw_rad: dir.to_angle(),
             width_m: POINT_WIDTH_M,
-        }
+        };
+        self.reach(behind);
+        self.move_to(behind.at(xy, PUSH_Z_M), 0.12..0.18);
+        (behind, reach_m)
     }
 
     /// A move through the air at a person's reaching speed; a short one takes a minimum time.

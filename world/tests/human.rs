@@ -210,3 +210,16 @@ fn grasps_out_of_reach_and_wild_flicks_are_errors_that_say_why() {
         .unwrap();
     assert!(matches!(err, WorldError::HumanTask { task: 5 }), "{err}");
 }
+
+#[test]
+fn a_seed_repeats_its_demonstration_exactly_and_another_seed_varies_it() {
+    let run = |seed| {
+        let (_, frames) = demonstrate(3, seed, Behavior::Slide, ToolKind::Hand);
+        frames
+            .iter()
+            .map(|f| (f.object.xy_m(), f.tip_m))
+            .collect::<Vec<_>>()
+    };
+    assert_eq!(run(7), run(7));
+    assert_ne!(run(7), run(8));
+}
