@@ -253,16 +253,26 @@ fn step_frames(agent: &[Image], dt_ns: u64, span: Option<(u64, u64)>) -> Vec<usi
     let end = span.map_or(agent.len(), |(_, last)| {
         (agent.partition_point(|f| f.0 < last) + 1).min(agent.len())
     });
+    // Half a camera period of slack: frames arrive on the camera's grid, not the action's, so
+    // the frame nearest each action time is taken (half an action period would take a 30 Hz
+    // frame 67 ms after the last for 100 ms actions).
+    let slack_ns = frame_period_ns(agent) / 2;
     let mut picked = Vec::new();
     let mut next_t = 0u64;
     for (i, (t, _)) in agent.iter().enumerate().take(end).skip(start) {
-        // Half a period of slack: frames arrive on the camera's grid, not the action's.
-        if picked.is_empty() || *t + dt_ns / 2 >= next_t {
+        if picked.is_empty() || *t + slack_ns >= next_t {
             picked.push(i);
             next_t = t + dt_ns;
         }
     }
     picked
+}
+
+/// The median interval between consecutive frames (0 with fewer than two).
+fn frame_period_ns(agent: &[Image]) -> u64 {
+    let mut gaps: Vec<u64> = agent.windows(2).map(|w| w[1].0 - w[0].0).collect();
+    gaps.sort_unstable();
+    gaps.get(gaps.len() / 2).copied().unwrap_or(0)
 }
 
 fn decode(
@@ -444,4 +454,19 @@ pub fn load_episode(meta: EpisodeMeta, options: &LoadOptions) -> Result<Episode,
         steps.pop();
     }
     Ok(Episode { meta, steps })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn steps_are_one_action_period_apart_on_the_camera_grid() {
+        // 30 Hz frames with a little jitter, 100 ms actions: every third frame.
+        let agent: Vec<Image> = (0..31u64)
+            .map(|k| (k * 33_333_333 + (k % 2) * 1_000_000, Vec::new()))
+            .collect();
+        let picked = step_frames(&agent, 100_000_000, None);
+        assert_eq!(picked, (0..31).step_by(3).collect::<Vec<_>>());
+    }
 }
