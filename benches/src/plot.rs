@@ -12,7 +12,7 @@ fn register() {
     let _ = register_font("sans-serif", FontStyle::Normal, dejavu::sans::regular());
 }
 
-/// One histogram panel per stage (ms) and the timeline of chunk acceptances against the deadline
+/// One histogram panel per stage (ms, log-spaced) and the timeline of chunk acceptances against the deadline
 /// the servo asked for (slack = needed_by - accepted; below zero the chunk was late).
 pub fn e2e(path: &Path, stages: &[(&str, &Vec<u64>)], timeline: &[(u64, u64)]) -> Result<()> {
     register();
@@ -21,13 +21,16 @@ pub fn e2e(path: &Path, stages: &[(&str, &Vec<u64>)], timeline: &[(u64, u64)]) -
     let (top, bottom) = root.split_vertically(620);
     let panels = top.split_evenly((2, 3));
     for (area, (name, values)) in panels.iter().zip(stages) {
-        let ms: Vec<f64> = values.iter().map(|&v| v as f64 / 1e6).collect();
-        let max = ms.iter().copied().fold(0.0f64, f64::max).max(1e-3) * 1.05;
+        // Log-spaced bins: latencies span microseconds to the odd 100 ms stall.
+        let ms: Vec<f64> = values.iter().map(|&v| (v as f64 / 1e6).max(1e-3)).collect();
+        let lo = ms.iter().copied().fold(f64::INFINITY, f64::min).min(1.0) * 0.95;
+        let hi = ms.iter().copied().fold(0.0f64, f64::max).max(lo * 10.0) * 1.05;
         let bins = 40usize;
-        let width = max / bins as f64;
+        let step = (hi / lo).ln() / bins as f64;
+        let edge = |i: usize| lo * (step * i as f64).exp();
         let mut counts = vec![0u32; bins];
         for v in &ms {
-            counts[((v / width) as usize).min(bins - 1)] += 1;
+            counts[(((v / lo).ln() / step) as usize).min(bins - 1)] += 1;
         }
         let top_count = counts.iter().copied().max().unwrap_or(1).max(1);
         let mut chart = ChartBuilder::on(area)
@@ -35,16 +38,15 @@ pub fn e2e(path: &Path, stages: &[(&str, &Vec<u64>)], timeline: &[(u64, u64)]) -
             .margin(8)
             .x_label_area_size(30)
             .y_label_area_size(40)
-            .build_cartesian_2d(0.0..max, 0u32..top_count + top_count / 10 + 1)?;
+            .build_cartesian_2d((lo..hi).log_scale(), 0u32..top_count + top_count / 10 + 1)?;
         chart
             .configure_mesh()
-            .x_desc("ms")
+            .x_desc("ms (log)")
             .y_desc("count")
             .label_style(("sans-serif", 11))
             .draw()?;
         chart.draw_series(counts.iter().enumerate().map(|(i, &c)| {
-            let x0 = i as f64 * width;
-            Rectangle::new([(x0, 0), (x0 + width, c)], BLUE.mix(0.6).filled())
+            Rectangle::new([(edge(i), 0), (edge(i + 1), c)], BLUE.mix(0.6).filled())
         }))?;
     }
     let t0 = timeline.first().map_or(0, |t| t.0);

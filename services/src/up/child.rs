@@ -8,6 +8,10 @@ use std::time::{Duration, Instant};
 use super::notify::{Notes, NotifySocket};
 use super::plan::ServiceSpec;
 
+/// When set, each service that can (the servo) writes its run summary at its stop into this
+/// directory as `<name>.json`: how the e2e harness gets the servo's own wake-up percentiles.
+pub const SUMMARY_DIR_ENV: &str = "FLOWRT_SUMMARY_DIR";
+
 /// Restart backoff: the first restart waits this long, each further one twice as long.
 const BACKOFF_START: Duration = Duration::from_millis(200);
 /// The longest restart backoff.
@@ -72,6 +76,10 @@ impl Supervised {
             .env("NOTIFY_SOCKET", self.socket.path())
             .stdin(Stdio::null())
             .process_group(0);
+        if let Some(dir) = std::env::var_os(SUMMARY_DIR_ENV).filter(|_| self.spec.summary_json) {
+            cmd.arg("--summary-json")
+                .arg(Path::new(&dir).join(format!("{}.json", self.spec.name)));
+        }
         // SAFETY: prctl is async-signal-safe; the closure touches no memory of the parent.
         unsafe {
             cmd.pre_exec(|| {

@@ -20,6 +20,7 @@ mod preflight;
 mod status;
 mod supervisor;
 
+pub use child::SUMMARY_DIR_ENV;
 pub use plan::{Plan, ServiceSpec};
 pub use preflight::check_models;
 pub use supervisor::{Outcome, Supervisor, SupervisorOptions, own_dir};

@@ -16,6 +16,8 @@ pub struct ServiceSpec {
     pub ready_timeout: Duration,
     /// Stopped before everything else on shutdown (the servo: the arm stops first).
     pub stops_first: bool,
+    /// Takes `--summary-json FILE` (see [`super::SUMMARY_DIR_ENV`]).
+    pub summary_json: bool,
 }
 
 /// The services of a deployment, in start order.
@@ -36,6 +38,7 @@ const fn spec(
         binary,
         ready_timeout: Duration::from_secs(ready_s),
         stops_first,
+        summary_json: false,
     }
 }
 
@@ -47,7 +50,10 @@ fn needed(cfg: &Config) -> Vec<ServiceSpec> {
     if cfg.robot.kind == RobotKind::Sim {
         services.push(spec("ursim", "flowrt-ursim", 10, false));
     }
-    services.push(spec("servo", "flowrt-servo", 30, true));
+    services.push(ServiceSpec {
+        summary_json: true,
+        ..spec("servo", "flowrt-servo", 30, true)
+    });
     services.push(spec("camera", "flowrt-camera", 30, false));
     services.push(spec("predictor", "flowrt-predictor", 120, false));
     if cfg.policy.backend == PolicyBackend::Rust {
