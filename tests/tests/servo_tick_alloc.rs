@@ -1,138 +1,56 @@
-//! The servo tick allocates nothing (issue 4): 10,000 ticks of the real read -> update -> write
-//! against flowrt-ursim (RTDE poll, scheduler, Ruckig, safety, RTDE encode and send), with a chunk
-//! arriving every h_e actions over the bus, counted by the counting allocator on the servo's
-//! thread, stage by stage. The bus ports are counted and printed, not asserted: iceoryx2's `send`
-//! allocates once per sample here (runtime::bus's claim to the contrary needs a fix there).
-//!
-//! Time inside the tick is virtual (2 ms per tick), so the cadence runs its full course while the
-//! loop runs faster than real time; the link, the bus and the controller are real.
+//! The servo thread allocates nothing after start-up (issue 4), checked on the real flowrt-servo:
+//! its counting allocator counts every tick's heap allocations on the servo thread (RTDE poll,
+//! chunk receive, scheduler, Ruckig, safety, RTDE encode and send to flowrt-ursim, the outbox and
+//! record rings), and its summary adds them up. More than 10,000 ticks with a scripted producer
+//! answering every request, so chunks keep arriving.
 
 use std::time::Duration;
 
-use flowrt_runtime::alloc::{CountingAllocator, count_allocations};
-use flowrt_runtime::bus::Bus;
-use flowrt_runtime::motion::TcpPose;
-use flowrt_runtime::msg::{ActionChunk, EventKind, RobotState, ServoEvent, topic};
-use flowrt_runtime::robot_program;
-use flowrt_runtime::rtde::{Client, ClientConfig};
-use flowrt_services::servo::{ServoTick, TickInput, runs_servo_program};
-use flowrt_tests::ursim::Ursim;
+use flowrt_tests::servo::{Producer, Rig};
 
-#[global_allocator]
-static ALLOC: CountingAllocator = CountingAllocator;
-
+/// Ticks to run at least: 20 s at 500 Hz, plus start-up.
 const TICKS: u64 = 10_000;
+/// Back and forth along x (20 mm/s), so the run stays inside the workspace box.
+const ACTION: [f64; 7] = [0.002, 0.0, 0.0, 0.0, 0.0, 0.0, 0.04];
 
 #[test]
-fn ten_thousand_ticks_with_chunks_arriving_allocate_nothing() {
-    let sim = Ursim::start(&[]);
-    let mut client = Client::connect(ClientConfig::new(sim.rtde)).expect("RTDE connects");
-    robot_program::upload(sim.script, Duration::from_secs(2)).expect("the program uploads");
-    let deadline = std::time::Instant::now() + Duration::from_secs(10);
-    while !(client.samples() > 0 && runs_servo_program(client.sample())) {
-        assert!(
-            std::time::Instant::now() < deadline,
-            "the program did not start"
-        );
-        client.poll().expect("the link stays up");
-        std::thread::sleep(Duration::from_millis(2));
+fn ten_thousand_ticks_with_chunks_arriving_allocate_nothing_on_the_servo_thread() {
+    let mut rig = Rig::start("tick_alloc", "", &[]);
+    let mut producer = Producer::new(Duration::from_millis(60), ACTION);
+    let leg = Duration::from_secs(2);
+    // Ticks are counted, not timed: a loaded machine just takes longer.
+    while rig.states.last().map_or(0, |p| p.state.seq) < TICKS + 500 {
+        rig.run_for(leg, Some(&mut producer));
+        producer.action[0] = -producer.action[0];
     }
-    let cfg = rt_config::Config::embedded();
-    let namespace = flowrt_tests::unique_namespace("tick_alloc");
-    let bus = Bus::builder()
-        .namespace(&namespace)
-        .name("tick-alloc")
-        .create()
-        .unwrap();
-    let state_pub = bus
-        .publisher::<RobotState>(topic::ROBOT_STATE)
-        .create()
-        .unwrap();
-    let event_pub = bus
-        .publisher::<ServoEvent>(topic::SERVO_EVENTS)
-        .create()
-        .unwrap();
-    let actions_sub = bus
-        .subscriber::<ActionChunk>(topic::ACTIONS)
-        .create()
-        .unwrap();
-    let actions_pub = bus
-        .publisher::<ActionChunk>(topic::ACTIONS)
-        .create()
-        .unwrap();
-    let sample = *client.sample();
-    let mut tick = ServoTick::new(&cfg, TcpPose::from_ur(sample.actual_tcp_pose), 0.0).unwrap();
-
-    let period_ns = cfg.servo.period_ns();
-    let (mut now_ns, mut sample_host_ns, mut samples) = (1_000_000_000u64, 0u64, 0u64);
-    let (mut allocations, mut accepted, mut next_id) = (0u64, 0u64, 1u64);
-    let mut newest_host_ns = 0;
-    let mut parts = [0u64; 5];
-    for k in 0..TICKS {
-        now_ns += period_ns;
-        // The producer (not counted): a chunk whenever the servo asked for one, observed now.
-        if k > 0 && k % 200 == 0 {
-            let mut c = ActionChunk {
-                chunk_id: next_id,
-                t_obs_ns: newest_host_ns,
-                dt_ns: cfg.cadence.action_dt_ns(),
-                ..ActionChunk::default()
-            };
-            next_id += 1;
-            let sign = if (k / 1000) % 2 == 0 { 1.0 } else { -1.0 };
-            for _ in 0..16 {
-                c.push([0.0005 * sign, 0.0, 0.0, 0.0, 0.0, 0.0, 0.04])
-                    .unwrap();
-            }
-            actions_pub.send(c).unwrap();
-        }
-        let (n, events) = count_allocations(|| {
-            let (a, _) = count_allocations(|| client.poll().expect("the link stays up"));
-            parts[0] += a;
-            if client.samples() != samples {
-                samples = client.samples();
-                sample_host_ns = now_ns;
-            }
-            let (a, chunk) = count_allocations(|| actions_sub.receive().unwrap());
-            parts[1] += a;
-            let (a, out) = count_allocations(|| {
-                tick.update(&TickInput {
-                    now_ns,
-                    sample: client.sample(),
-                    sample_host_ns,
-                    link_up: true,
-                    chunk: chunk.as_deref(),
-                })
-                .clone()
-            });
-            parts[2] += a;
-            // The controller may refuse or drop one; the tick's work was done either way.
-            let (a, _) = count_allocations(|| client.send(&out.command));
-            parts[3] += a;
-            let (a, _) = count_allocations(|| state_pub.send(out.state).unwrap());
-            parts[4] += a;
-            let mut accepted = 0;
-            for &e in out.events() {
-                event_pub.send(e).unwrap();
-                accepted += u64::from(e.kind == EventKind::Accepted.code());
-                assert_ne!(e.kind, EventKind::Fault.code(), "fault: {e:?}");
-            }
-            (accepted, out.state.host_ns)
-        });
-        allocations += n;
-        accepted += events.0;
-        newest_host_ns = events.1;
-        // Let the controller stream: about five ticks per package.
-        std::thread::sleep(Duration::from_micros(400));
-    }
-    assert!(accepted >= 40, "only {accepted} chunks were accepted");
-    assert!(client.counters().commands_sent > TICKS / 2);
-    // [RTDE poll, chunk receive, tick update, RTDE send, robot/state publish]; the rest is the
-    // events' publish. The bus ports are runtime::bus's to prove (see the module doc).
-    eprintln!("allocations per stage over {TICKS} ticks: {parts:?}, total {allocations}");
+    assert!(rig.stop().success(), "flowrt-servo exits 0 on SIGTERM");
+    let text = std::fs::read_to_string(&rig.summary).expect("the servo wrote its summary");
+    let summary: serde_json::Value = serde_json::from_str(&text).expect("the summary is JSON");
+    let count = |key: &str| {
+        summary[key]
+            .as_u64()
+            .unwrap_or_else(|| panic!("{key} in {text}"))
+    };
+    eprintln!("{text}");
+    assert!(count("ticks") >= TICKS, "{text}");
+    assert!(count("chunks") >= 40, "too few chunks arrived: {text}");
+    assert_eq!(count("faults"), 0, "{text}");
+    assert_eq!(count("dropped_records"), 0, "ticks went uncounted: {text}");
+    // The count runs: start-up (connect, bus, Ruckig) allocates on that thread.
+    assert!(count("servo_thread_startup_allocations") > 0, "{text}");
     assert_eq!(
-        parts[0] + parts[2] + parts[3],
+        count("servo_thread_allocations"),
         0,
-        "the tick allocated: {parts:?}"
+        "the servo thread allocated after start-up: {text}"
+    );
+    // The commands went out: the arm followed the chunks.
+    let moved = rig
+        .states
+        .iter()
+        .filter(|p| p.state.action_index != u32::MAX)
+        .count();
+    assert!(
+        moved as u64 > TICKS / 2,
+        "only {moved} ticks tracked a waypoint"
     );
 }

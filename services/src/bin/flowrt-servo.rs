@@ -8,7 +8,13 @@ use std::sync::atomic::AtomicBool;
 
 use anyhow::{Context, Result};
 use clap::Parser;
+use flowrt_runtime::alloc::CountingAllocator;
 use flowrt_services::servo;
+
+/// Counts heap allocations per thread (a thread-local increment on top of the system allocator),
+/// so the summary can say what the servo thread allocated after start-up: zero is the claim.
+#[global_allocator]
+static ALLOC: CountingAllocator = CountingAllocator;
 
 #[derive(Parser, Debug)]
 #[command(version, about = "flowrt's 500 Hz servo: chunks in, RTDE commands out")]

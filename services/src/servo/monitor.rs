@@ -100,6 +100,7 @@ impl Monitor {
             Record::Ready {
                 pose,
                 fifo_priority,
+                ..
             } => {
                 if fifo_priority > 0 {
                     self.stats.set_sched("fifo");

@@ -15,6 +15,9 @@ pub enum Record {
         pose: [f64; 6],
         /// The SCHED_FIFO priority of the servo thread (0: the normal scheduler).
         fifo_priority: u32,
+        /// Heap allocations the servo thread made during start-up (non-zero: proof the count
+        /// runs; see [`TickTiming::allocations`]).
+        allocations: u64,
     },
     /// Timing of one tick.
     Tick(TickTiming),
@@ -29,7 +32,7 @@ pub enum Record {
     },
 }
 
-/// The timing of one tick `[ns, CLOCK_MONOTONIC]`.
+/// The timing `[ns, CLOCK_MONOTONIC]` and the allocations of one tick.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub struct TickTiming {
     /// The deadline the thread slept until.
@@ -40,4 +43,7 @@ pub struct TickTiming {
     pub done_ns: u64,
     /// Whole periods skipped since the previous tick.
     pub missed: u64,
+    /// Heap allocations the servo thread made in this tick (0 is the claim; counted where the
+    /// binary installs `flowrt_runtime::alloc::CountingAllocator`, as flowrt-servo does).
+    pub allocations: u64,
 }

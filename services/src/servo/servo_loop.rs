@@ -1,12 +1,14 @@
 //! The servo thread: real-time setup, start-up, then the 500 Hz loop of DESIGN.md, each tick
 //! `wait -> read -> update -> write -> record`, and the clean stop. After start-up nothing here
 //! allocates, locks, logs or blocks, except on the link-down path (reconnecting with backoff,
-//! while nothing can be commanded anyway) and after the loop.
+//! while nothing can be commanded anyway) and after the loop. Each tick counts its own heap
+//! allocations ([`TickTiming::allocations`]), so the claim is checked on the running binary.
 
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant};
 
+use flowrt_runtime::alloc::thread_allocations;
 use flowrt_runtime::bus::{Bus, Subscriber};
 use flowrt_runtime::motion::TcpPose;
 use flowrt_runtime::msg::{ActionChunk, EventKind, Reason, ServoEvent, topic};
@@ -167,6 +169,7 @@ pub(super) fn run(
     recorder.push(Record::Ready {
         pose: sample.actual_tcp_pose,
         fifo_priority: report.fifo_priority,
+        allocations: thread_allocations(),
     });
 
     let period_ns = cfg.servo.period_ns();
@@ -174,6 +177,7 @@ pub(super) fn run(
     let mut link = Link::new(&client);
     let (mut stop_ticks, mut stopping_since) = (0u32, None);
     while stop_ticks < STOP_TICKS {
+        let allocations_before = thread_allocations();
         let t = pacer.wait(&mut client, &mut link);
         if t.missed > 0 {
             let overrun = ServoEvent::new(
@@ -211,11 +215,18 @@ pub(super) fn run(
         if out.program_needed {
             recorder.push(Record::ProgramNeeded);
         }
+        // A tick on which the link died took the link-down path: its error values may allocate.
+        let allocations = if link.dead {
+            0
+        } else {
+            thread_allocations() - allocations_before
+        };
         recorder.push(Record::Tick(TickTiming {
             deadline_ns: t.deadline_ns,
             woke_ns: t.woke_ns,
             done_ns: now_ns(),
             missed: t.missed,
+            allocations,
         }));
         if let Some(since) = stopping_since {
             // Stop mode: at rest after the deceleration, or faulted.

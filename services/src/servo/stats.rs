@@ -60,6 +60,10 @@ pub struct Summary {
     pub faults: u64,
     /// Records the servo thread could not hand over (ring full).
     pub dropped_records: u64,
+    /// Heap allocations on the servo thread after start-up, link-down ticks left out.
+    pub servo_thread_allocations: u64,
+    /// Heap allocations on the servo thread during start-up (0 only if nothing counts them).
+    pub servo_thread_startup_allocations: u64,
     /// The scheduling policy of the servo thread: `fifo` or `other`.
     pub sched: String,
 }
@@ -69,7 +73,7 @@ impl fmt::Display for Summary {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         write!(
             f,
-            "ticks={} chunks={} late={} starved={} rejected={} faults={} missed={} wake_p99_us={} compute_p99_us={}",
+            "ticks={} chunks={} late={} starved={} rejected={} faults={} missed={} allocs={} wake_p99_us={} compute_p99_us={}",
             self.ticks,
             self.chunks,
             self.late,
@@ -77,6 +81,7 @@ impl fmt::Display for Summary {
             self.rejected,
             self.faults,
             self.missed_periods,
+            self.servo_thread_allocations,
             self.wake_latency_ns.p99 / 1000,
             self.compute_ns.p99 / 1000,
         )
@@ -118,7 +123,10 @@ impl Stats {
         match record {
             Record::Tick(t) => self.tick(t),
             Record::Event(e) => self.event(e),
-            Record::Ready { .. } | Record::ProgramNeeded | Record::Reconnected { .. } => {}
+            Record::Ready { allocations, .. } => {
+                self.summary.servo_thread_startup_allocations = *allocations;
+            }
+            Record::ProgramNeeded | Record::Reconnected { .. } => {}
         }
     }
 
@@ -131,6 +139,7 @@ impl Stats {
         let s = &mut self.summary;
         s.ticks += 1;
         s.missed_periods += t.missed;
+        s.servo_thread_allocations += t.allocations;
         // saturating_record: a value beyond the bounds is clamped, never an error.
         self.wake
             .saturating_record(t.woke_ns.saturating_sub(t.deadline_ns).max(1));
@@ -177,6 +186,7 @@ mod tests {
                 woke_ns: k * 2_000_000 + 50_000,
                 done_ns: k * 2_000_000 + 50_000 + (k + 1) * 10,
                 missed: u64::from(k == 500),
+                allocations: u64::from(k == 7),
             }));
         }
         let late = ServoEvent::new(EventKind::Late, Reason::None, 1, 0, 0.0);
@@ -186,6 +196,7 @@ mod tests {
             (s.ticks, s.missed_periods, s.late, s.starved),
             (1000, 1, 1, 0)
         );
+        assert_eq!(s.servo_thread_allocations, 1);
         assert!(s.wake_latency_ns.p50.abs_diff(50_000) < 100, "{s:?}");
         assert!(s.compute_ns.max.abs_diff(10_000) < 20, "{s:?}");
         assert!(s.to_string().contains("wake_p99_us=50"), "{s}");
