@@ -1,7 +1,6 @@
 //! The deployment an evaluation runs: the base configuration with the task, the weights under
 //! test, a bus namespace and robot ports of its own, and per episode the world's seed and a
-//! recording directory; split into the services that live through the whole run (the models) and
-//! those every episode restarts (simulator, servo, recorder, camera).
+//! recording directory.
 
 use std::net::TcpListener;
 use std::path::{Path, PathBuf};
@@ -66,16 +65,15 @@ impl Variant {
     }
 }
 
-/// The configuration of one evaluation run and the two halves of its plan.
+/// The configuration of one evaluation run and the services of each of its episodes.
 #[derive(Debug, Clone)]
 pub struct Deployment {
     /// Everything but the per-episode keys (`world.seed`, `recorder.directory`).
     pub config: Config,
-    /// Started once: the predictor (unless BC-0) and the policy.
-    pub models: Plan,
-    /// Restarted every episode, in this order: simulator, servo, recorder, camera. The camera
-    /// comes last, so the world starts moving only once everything that records it is up.
-    pub episode: Plan,
+    /// Started for every episode, in this order: simulator, servo, predictor (unless BC-0),
+    /// policy (unless external), recorder, camera. The camera comes last, so the world exists
+    /// only once everything that acts on it and records it is up.
+    pub plan: Plan,
 }
 
 impl Deployment {
@@ -133,21 +131,19 @@ impl Deployment {
         cfg.recorder.episode_s = 0.0;
         let config = revalidated(&cfg)?;
 
-        let all = Plan::for_config(&config).services;
-        let pick = |names: &[&str]| Plan {
-            services: names
-                .iter()
-                .filter_map(|n| all.iter().find(|s| s.name == *n).cloned())
-                .collect::<Vec<ServiceSpec>>(),
-        };
-        let models = match variant.predictor {
-            Some(_) => pick(&["predictor", "policy"]),
-            None => pick(&["policy"]),
-        };
+        let mut services: Vec<ServiceSpec> = Plan::for_config(&config).services;
+        if variant.predictor.is_none() {
+            services.retain(|s| s.name != "predictor");
+        }
+        // Plan::for_config starts the camera before the models; here it goes last.
+        let camera = services.iter().position(|s| s.name == "camera");
+        if let Some(camera) = camera {
+            let spec = services.remove(camera);
+            services.push(spec);
+        }
         Ok(Self {
             config,
-            models,
-            episode: pick(&["ursim", "servo", "recorder", "camera"]),
+            plan: Plan { services },
         })
     }
 
@@ -200,10 +196,19 @@ mod tests {
     }
 
     #[test]
-    fn episodes_restart_the_robot_side_and_the_camera_last() {
+    fn episodes_start_every_service_and_the_camera_last() {
         let d = Deployment::new(&Config::embedded(), &random(), 3, Scenario::Unseen).unwrap();
-        assert_eq!(names(&d.models), ["predictor", "policy"]);
-        assert_eq!(names(&d.episode), ["ursim", "servo", "recorder", "camera"]);
+        assert_eq!(
+            names(&d.plan),
+            [
+                "ursim",
+                "servo",
+                "predictor",
+                "policy",
+                "recorder",
+                "camera"
+            ]
+        );
         assert_eq!(d.config.world.task, 3);
         assert_eq!(
             d.config.predictor.instruction,
@@ -223,7 +228,10 @@ mod tests {
             predictor: None,
         };
         let d = Deployment::new(&Config::embedded(), &bc0, 1, Scenario::Seen).unwrap();
-        assert_eq!(names(&d.models), ["policy"]);
+        assert_eq!(
+            names(&d.plan),
+            ["ursim", "servo", "policy", "recorder", "camera"]
+        );
         assert_eq!(d.config.policy.flow_deadline_ms, 0.0);
         assert_ne!(d.config.bus.namespace, Config::embedded().bus.namespace);
     }
@@ -236,7 +244,10 @@ mod tests {
         };
         let base = Config::from_toml_str("[bus]\nnamespace = \"mine\"\n", "t").unwrap();
         let d = Deployment::new(&base, &external, 1, Scenario::Seen).unwrap();
-        assert_eq!(names(&d.models), ["predictor"]);
+        assert_eq!(
+            names(&d.plan),
+            ["ursim", "servo", "predictor", "recorder", "camera"]
+        );
         assert_eq!(d.config.bus.namespace, "mine");
         assert_eq!(external.policy_name(), "external");
     }

@@ -1,6 +1,6 @@
-//! One rollout: restart the robot side and the world with the episode's seed, watch `sim/world`
-//! until the task succeeds or the time limit passes, stop, and read the episode's measures from
-//! its recording (the recorder's own metrics, so `flowrt episode metrics` agrees).
+//! One rollout: start the services with the episode's world seed, watch `sim/world` until the
+//! task succeeds or the time limit passes, stop, and read the episode's measures from its
+//! recording (the recorder's own metrics, so `flowrt episode metrics` agrees).
 
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -32,8 +32,6 @@ pub struct Episodes<'a> {
     pub deployment: &'a Deployment,
     /// `sim/world`, subscribed once for the whole run.
     pub world: &'a Subscriber<WorldState>,
-    /// The models, which must stay up.
-    pub models: &'a Running,
     pub time_limit: Duration,
     /// Where episode directories go.
     pub dir: &'a Path,
@@ -56,7 +54,7 @@ impl Episodes<'_> {
 
         let (services, setup) = Running::start(
             format!("episode {index}"),
-            &self.deployment.episode,
+            &self.deployment.plan,
             &config,
             &dir,
             self.interrupted,
@@ -133,16 +131,11 @@ impl Episodes<'_> {
             if watched.duration >= self.time_limit {
                 return Ok(watched);
             }
-            for (running, what) in [
-                (services, "the episode's services"),
-                (self.models, "the models"),
-            ] {
-                if !running.alive() {
-                    return Err(EvalError::Services {
-                        stage: "flowrt eval".into(),
-                        message: format!("{what} stopped during the episode"),
-                    });
-                }
+            if !services.alive() {
+                return Err(EvalError::Services {
+                    stage: "flowrt eval".into(),
+                    message: "the services stopped during the episode".into(),
+                });
             }
             if self.interrupted.load(Ordering::Relaxed) {
                 return Err(EvalError::Services {

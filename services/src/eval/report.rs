@@ -30,7 +30,7 @@ pub struct EpisodeResult {
     pub events: BTreeMap<String, u64>,
     /// Rejected chunks by reason.
     pub rejections: BTreeMap<String, u64>,
-    /// Starting this episode's simulator, servo, recorder and camera, s.
+    /// Starting this episode's services until all reported ready (model warm-up included), s.
     pub setup_s: f64,
     /// Stopping them and reading the recording, s.
     pub teardown_s: f64,
@@ -97,8 +97,6 @@ pub struct EvalReport {
     pub predictor: Option<String>,
     /// Each episode's time limit, s.
     pub time_limit_s: f64,
-    /// Starting the models once, s (warm-up included).
-    pub models_start_s: f64,
     pub episodes: Vec<EpisodeResult>,
     pub totals: Totals,
 }
@@ -157,11 +155,10 @@ impl fmt::Display for EvalReport {
         )?;
         write!(
             f,
-            "  policy {}, predictor {}, time limit {:.0} s; models started in {:.1} s, {:.1} s per episode restart",
+            "  policy {}, predictor {}, time limit {:.0} s; {:.1} s per episode to start and stop the services",
             self.policy,
             self.predictor.as_deref().unwrap_or("none (BC-0)"),
             self.time_limit_s,
-            self.models_start_s,
             t.restart_s_mean
         )
     }

@@ -1,5 +1,4 @@
-//! One evaluation run: the models start once, then each episode restarts the robot side and the
-//! world with its own seed.
+//! One evaluation run: episode after episode, each on a fresh deployment with its own world seed.
 
 use std::path::{Path, PathBuf};
 use std::sync::atomic::AtomicBool;
@@ -9,11 +8,10 @@ use flowrt_runtime::bus::Bus;
 use flowrt_runtime::msg::topic;
 use rt_config::{Config, Scenario};
 
-use super::deployment::{Deployment, Variant, write_config};
+use super::deployment::{Deployment, Variant};
 use super::episode::Episodes;
 use super::error::EvalError;
 use super::report::{EpisodeResult, EvalReport, Totals};
-use super::supervised::Running;
 
 /// Seeds of evaluation episodes start here by default, clear of the demos' (which start at 0).
 pub const DEFAULT_SEED: u64 = 1000;
@@ -64,56 +62,31 @@ pub fn evaluate(
             temporary.path()
         }
     };
-    let models_config = dir.join("models.toml");
-    write_config(&deployment.config, &models_config)?;
     let bus = Bus::builder()
         .namespace(&deployment.config.bus.namespace)
         .name("flowrt-eval")
         .create()?;
     let world = bus.subscriber(topic::SIM_WORLD).create()?;
-
-    let (models, models_start) = Running::start(
-        "the models".into(),
-        &deployment.models,
-        &models_config,
-        dir,
-        interrupted,
-    )?;
     let episodes = Episodes {
         deployment: &deployment,
         world: &world,
-        models: &models,
         time_limit: plan.time_limit,
         dir,
         keep: plan.recordings.is_some(),
         interrupted,
     };
     let mut results = Vec::with_capacity(plan.episodes);
-    let mut failure = None;
     for index in 0..plan.episodes {
-        match episodes.run(index, plan.seed + index as u64) {
-            Ok(result) => {
-                progress(&result);
-                results.push(result);
-            }
-            Err(e) => {
-                failure = Some(e);
-                break;
-            }
-        }
+        let result = episodes.run(index, plan.seed + index as u64)?;
+        progress(&result);
+        results.push(result);
     }
-    let stopped = models.stop();
-    if let Some(e) = failure {
-        return Err(e);
-    }
-    stopped?;
     Ok(EvalReport {
         task: plan.task,
         scenario: scenario_name(plan.scenario).to_owned(),
         policy: plan.variant.policy_name(),
         predictor: plan.variant.predictor.clone().map(Into::into),
         time_limit_s: plan.time_limit.as_secs_f64(),
-        models_start_s: models_start.as_secs_f64(),
         totals: Totals::of(&results),
         episodes: results,
     })

@@ -240,7 +240,6 @@ mod tests {
             policy: "p".into(),
             predictor: Some("f".into()),
             time_limit_s: 30.0,
-            models_start_s: 1.0,
             episodes: vec![],
             totals: Totals {
                 episodes: 20,
