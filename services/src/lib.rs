@@ -1,6 +1,7 @@
 //! Library code of flowrt's services, shared by their binaries and the integration tests.
 
 pub mod camera;
+pub mod demos;
 pub mod eval;
 pub mod infer;
 pub mod learn;

@@ -35,6 +35,8 @@ enum Command {
     },
     /// Closed-loop evaluation in the synthetic world (success, jerkiness, late/starved; --table).
     Eval(flowrt_services::eval::EvalArgs),
+    /// Record demonstrations in the synthetic world (robot: a scripted expert drives the real servo).
+    Demos(flowrt_services::demos::DemosOptions),
     /// Run the deployment (the embedded default without --config).
     Up {
         /// The deployment file; the embedded default when absent.
@@ -108,6 +110,16 @@ fn main() -> ExitCode {
         Command::Config {
             action: ConfigAction::Show { config },
         } => with_config(config.as_deref(), |cfg| print!("{}", cfg.to_toml())),
+        Command::Demos(options) => {
+            init_logging();
+            match flowrt_services::demos::run(&options) {
+                Ok(_) => ExitCode::SUCCESS,
+                Err(e) => {
+                    eprintln!("flowrt demos: {e:#}");
+                    ExitCode::FAILURE
+                }
+            }
+        }
         Command::Episode { action } => match episode(action) {
             Ok(()) => ExitCode::SUCCESS,
             Err(e) => {

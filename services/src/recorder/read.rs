@@ -116,6 +116,31 @@ impl Recording {
 
     /// Rewrites every readable message into a complete file at `out` (with index and summary).
     pub fn recover(&self, out: &Path) -> Result<u64, ReadError> {
+        self.copy_to(out, |n| {
+            let mut meta = BTreeMap::new();
+            meta.insert("recovered_from".to_owned(), self.path.display().to_string());
+            meta.insert("messages".to_owned(), n.to_string());
+            meta
+        })
+    }
+
+    /// Rewrites the episode into `out` with `extra` added to its summary (e.g. what a demo was).
+    pub fn with_summary(
+        &self,
+        out: &Path,
+        extra: &BTreeMap<String, String>,
+    ) -> Result<u64, ReadError> {
+        let mut summary = self.info()?.summary;
+        summary.extend(extra.iter().map(|(k, v)| (k.clone(), v.clone())));
+        self.copy_to(out, |_| summary)
+    }
+
+    /// Copies every readable message into `out`, then the summary `summary(messages)`.
+    fn copy_to(
+        &self,
+        out: &Path,
+        summary: impl FnOnce(u64) -> BTreeMap<String, String>,
+    ) -> Result<u64, ReadError> {
         let io = |source| ReadError::Io {
             path: out.to_owned(),
             source,
@@ -128,13 +153,10 @@ impl Recording {
             writer.write(&m).map_err(|e| self.mcap_err(e))?;
             n += 1;
         }
-        let mut meta = BTreeMap::new();
-        meta.insert("recovered_from".to_owned(), self.path.display().to_string());
-        meta.insert("messages".to_owned(), n.to_string());
         writer
             .write_metadata(&mcap::records::Metadata {
                 name: SUMMARY_METADATA.to_owned(),
-                metadata: meta,
+                metadata: summary(n),
             })
             .map_err(|e| self.mcap_err(e))?;
         writer.finish().map_err(|e| self.mcap_err(e))?;

@@ -1,0 +1,300 @@
+//! The scripted pushing expert of the robot demos: from the world's ground truth and the TCP it
+//! plans a chunk of base-frame delta actions that bring the tool behind the black box, lower it
+//! and push the box along the line to its goal, re-aiming every chunk.
+//!
+//! Like a teleoperator it is not perfect: its speed differs per episode, its hand wavers (a
+//! smooth, autoregressive jitter on every step) and now and then it pauses for a moment.
+
+use glam::DVec2;
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+
+use flowrt_runtime::msg::{ACTION_DIM, WorldState};
+use flowrt_world::objects::{Footprint, ObjectKind};
+use flowrt_world::table;
+use flowrt_world::tool::FINGER_HALF_X_M;
+
+/// Fingertip height while pushing: below the box's top (3.5 cm), clear of the table.
+const PUSH_Z_M: f64 = 0.012;
+/// Height at which the tool travels to the box, above every object.
+const TRAVEL_Z_M: f64 = 0.07;
+/// How far behind the box's face the tool lowers itself.
+const STANDOFF_M: f64 = 0.035;
+/// Gripper opening while pushing: both fingers on the box's 6 cm face, a two-point pusher that
+/// keeps the box from turning.
+pub const PUSH_GRIPPER_M: f64 = 0.02;
+/// The expert stops pushing this close to the goal (success is within 3 cm).
+const DONE_M: f64 = 0.012;
+/// Leaving the push line by more than this sends the tool back behind the box.
+const LOST_LATERAL_M: f64 = 0.022;
+
+/// What the expert is doing.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Phase {
+    /// Up to travel height and over to the point behind the box.
+    Approach,
+    /// Down to pushing height behind the box.
+    Descend,
+    /// Along the line from the box to its goal.
+    Push,
+    /// The box is at its goal: back off and hold.
+    Done,
+}
+
+/// One episode's expert.
+#[derive(Debug, Clone)]
+pub struct Expert {
+    goal: DVec2,
+    phase: Phase,
+    rng: ChaCha8Rng,
+    /// Travel speed of this episode, m/s.
+    speed_m_s: f64,
+    /// The hand's current waver, m per step.
+    jitter: DVec2,
+    /// Actions left of a pause.
+    pause_left: usize,
+    dt_s: f64,
+    /// Actions of each plan that execute before the next (`cadence.h_e`).
+    h_e: usize,
+}
+
+/// Where the box is and how it is turned.
+#[derive(Debug, Clone, Copy)]
+struct BoxPose {
+    xy: DVec2,
+    yaw: f64,
+}
+
+impl BoxPose {
+    /// Distance from the box's centre to its face along `u`, plus a finger's half thickness: where
+    /// the tool's centre is when it touches the box from behind.
+    fn contact_m(&self, u: DVec2) -> f64 {
+        let (hx, hy) = match ObjectKind::BlackBox.footprint() {
+            Footprint::Rect { half_x_m, half_y_m } => (f64::from(half_x_m), f64::from(half_y_m)),
+            Footprint::Disc { radius_m } => (f64::from(radius_m), f64::from(radius_m)),
+        };
+        let a = u.y.atan2(u.x) - self.yaw;
+        (hx * a.cos()).abs() + (hy * a.sin()).abs() + f64::from(FINGER_HALF_X_M)
+    }
+}
+
+impl Expert {
+    /// The expert for a box task (1-4) whose goal is the left (red) or right (blue) point, seeded
+    /// for its speed, jitter and pauses.
+    pub fn new(goal_is_left: bool, seed: u64, dt_s: f64, h_e: usize) -> Self {
+        let goal = if goal_is_left {
+            table::RED_GOAL_XY_M
+        } else {
+            table::BLUE_GOAL_XY_M
+        };
+        let mut rng = ChaCha8Rng::seed_from_u64(seed ^ 0x5eed_e4be_27);
+        let speed_m_s = rng.random_range(0.12..0.17);
+        Self {
+            goal: DVec2::new(f64::from(goal[0]), f64::from(goal[1])),
+            phase: Phase::Approach,
+            rng,
+            speed_m_s,
+            jitter: DVec2::ZERO,
+            pause_left: 0,
+            dt_s,
+            h_e,
+        }
+    }
+
+    pub fn phase(&self) -> Phase {
+        self.phase
+    }
+
+    /// The next `len` actions from the TCP at `tcp_m` (base frame) and the world `world`; each
+    /// moves the tool by its delta, orientation unchanged, gripper at [`PUSH_GRIPPER_M`]. Only the
+    /// first few run before the next plan, so the box is predicted simply: it moves with the tool
+    /// once touched.
+    pub fn plan(
+        &mut self,
+        tcp_m: [f64; 3],
+        world: &WorldState,
+        len: usize,
+    ) -> Vec<[f64; ACTION_DIM]> {
+        let Some(black) = world.object(u32::from(ObjectKind::BlackBox.label())) else {
+            return vec![hold(); len];
+        };
+        let mut b = BoxPose {
+            xy: DVec2::new(black.x_m, black.y_m),
+            yaw: black.yaw_rad,
+        };
+        let real_to_goal = (self.goal - b.xy).length();
+        if black.on_table == 0 {
+            self.phase = Phase::Done;
+        } else if self.phase == Phase::Done && real_to_goal > DONE_M + 0.008 {
+            // The plan thought the box arrived; it stopped short: push again.
+            self.phase = Phase::Approach;
+        }
+        // A pause now and then, decided once per plan: the first actions stand still.
+        if self.pause_left == 0 && self.phase != Phase::Done && self.rng.random_bool(0.06) {
+            self.pause_left = self.rng.random_range(3..9);
+        }
+        let mut p = tcp_m;
+        let mut actions = Vec::with_capacity(len);
+        let mut sim = self.clone();
+        for k in 0..len {
+            if sim.pause_left > 0 {
+                sim.pause_left -= 1;
+                actions.push(hold());
+            } else {
+                let next = sim.step(p, &mut b);
+                actions.push([
+                    next[0] - p[0],
+                    next[1] - p[1],
+                    next[2] - p[2],
+                    0.0,
+                    0.0,
+                    0.0,
+                    PUSH_GRIPPER_M,
+                ]);
+                p = next;
+            }
+            // The next plan starts where the executed actions leave the expert.
+            if k + 1 == self.h_e.min(len) {
+                self.phase = sim.phase;
+                self.pause_left = sim.pause_left;
+            }
+        }
+        self.rng = sim.rng;
+        self.jitter = sim.jitter;
+        actions
+    }
+
+    /// One action period of the controller: the tool's next position; advances `b` when pushed.
+    fn step(&mut self, p: [f64; 3], b: &mut BoxPose) -> [f64; 3] {
+        let xy = DVec2::new(p[0], p[1]);
+        let to_goal = self.goal - b.xy;
+        let u = to_goal.normalize_or(DVec2::X);
+        let contact = b.contact_m(u);
+        let behind = b.xy - u * (contact + STANDOFF_M);
+        let rel = xy - b.xy;
+        let (along, lateral) = (rel.dot(u), rel.dot(u.perp()));
+        self.phase = match self.phase {
+            _ if to_goal.length() < DONE_M => Phase::Done,
+            Phase::Approach
+                if (xy - behind).length() < 0.006 && (p[2] - TRAVEL_Z_M).abs() < 0.01 =>
+            {
+                Phase::Descend
+            }
+            Phase::Descend if p[2] < PUSH_Z_M + 0.004 => Phase::Push,
+            Phase::Push if lateral.abs() > LOST_LATERAL_M || along > -contact + 0.01 => {
+                Phase::Approach
+            }
+            phase => phase,
+        };
+        let v = self.speed_m_s * self.dt_s;
+        self.jitter = self.jitter * 0.7
+            + DVec2::new(
+                self.rng.random_range(-1.0..1.0),
+                self.rng.random_range(-1.0..1.0),
+            ) * 0.0012;
+        let (target, z, step) = match self.phase {
+            Phase::Approach => {
+                // Rise first where the tool is low near the box, then travel.
+                let high = p[2] > TRAVEL_Z_M - 0.015;
+                (if high { behind } else { xy }, TRAVEL_Z_M, v)
+            }
+            Phase::Descend => (behind, PUSH_Z_M, v * 0.7),
+            Phase::Push => {
+                // Into the box's face behind its centre, towards the goal; slower near it.
+                let remaining = to_goal.length() - DONE_M * 0.5;
+                let s = (v * 0.8).min(remaining.max(0.002));
+                (b.xy - u * (contact - s), PUSH_Z_M, s * 1.5)
+            }
+            // Back off behind the box and wait there.
+            Phase::Done => (b.xy - u * (contact + STANDOFF_M), 0.05, v * 0.5),
+        };
+        let mut d = target - xy;
+        if d.length() > step {
+            d = d.normalize() * step;
+        }
+        if self.phase != Phase::Done {
+            d += self.jitter;
+        }
+        let dz = (z - p[2]).clamp(-1.5 * v, 1.5 * v);
+        let next = [p[0] + d.x, p[1] + d.y, (p[2] + dz).max(0.006)];
+        if self.phase == Phase::Push {
+            // The box moves with the tool once touched.
+            let ahead = (DVec2::new(next[0], next[1]) - b.xy).dot(u) + contact;
+            if ahead > 0.0 {
+                b.xy += u * ahead;
+            }
+        }
+        next
+    }
+}
+
+/// Standing still, gripper at the pushing width.
+fn hold() -> [f64; ACTION_DIM] {
+    [0.0, 0.0, 0.0, 0.0, 0.0, 0.0, PUSH_GRIPPER_M]
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::camera::synthetic::world_state;
+    use flowrt_world::{TcpPose, ViewSize, World, WorldConfig};
+
+    /// Runs the expert against the world with a tool that follows its actions exactly; returns
+    /// whether the box reached its goal and after how many seconds.
+    fn rollout(task: u32, seed: u64, scenario: flowrt_world::Scenario) -> (bool, f64) {
+        let small = ViewSize {
+            width_px: 32,
+            height_px: 24,
+        };
+        let mut world = World::new(&WorldConfig {
+            task,
+            scenario,
+            seed,
+            agent: small,
+            hand: small,
+        })
+        .unwrap();
+        // Where flowrt-ursim's default start pose holds the TCP.
+        let mut tcp = [0.133, -0.492, 0.388];
+        world
+            .step(&TcpPose::pointing_down(tcp), PUSH_GRIPPER_M, 0.02)
+            .unwrap();
+        let mut expert = Expert::new(task == 1, seed, 0.1, 4);
+        let mut t = 0.0;
+        while t < 25.0 {
+            let state = world_state(&world, 0, (0, 0));
+            if state.succeeded() && expert.phase() == Phase::Done {
+                return (true, t);
+            }
+            // The chunk is anchored at the measured pose; the arm follows its waypoints with a
+            // lag, as the servo's jerk-limited tracking does.
+            let mut waypoint = tcp;
+            for a in &expert.plan(tcp, &state, 16)[..4] {
+                waypoint = [0, 1, 2].map(|j| waypoint[j] + a[j]);
+                let from = tcp;
+                let to = [0, 1, 2].map(|j| from[j] + (waypoint[j] - from[j]) * 0.6);
+                for i in 1..=5 {
+                    let u = f64::from(i) / 5.0;
+                    let p = [0, 1, 2].map(|j| from[j] + (to[j] - from[j]) * u);
+                    world.step(&TcpPose::pointing_down(p), a[6], 0.02).unwrap();
+                }
+                tcp = to;
+                t += 0.1;
+            }
+        }
+        (world.success(), t)
+    }
+
+    #[test]
+    fn the_expert_pushes_the_box_to_its_goal_in_tasks_1_and_3() {
+        for scenario in [flowrt_world::Scenario::Seen, flowrt_world::Scenario::Unseen] {
+            for task in [1, 3] {
+                let runs: Vec<(bool, f64)> = (0..12).map(|s| rollout(task, s, scenario)).collect();
+                let ok = runs.iter().filter(|r| r.0).count();
+                let mean_s = runs.iter().map(|r| r.1).sum::<f64>() / runs.len() as f64;
+                eprintln!("task {task} {scenario:?}: {ok}/12 in {mean_s:.1} s on average {runs:?}");
+                assert!(ok >= 11, "task {task} {scenario:?}: {runs:?}");
+            }
+        }
+    }
+}
