@@ -42,6 +42,7 @@ pub fn e2e(path: &Path, stages: &[(&str, &Vec<u64>)], timeline: &[(u64, u64)]) -
         chart
             .configure_mesh()
             .x_desc("ms (log)")
+            .x_labels(6)
             .y_desc("count")
             .label_style(("sans-serif", 11))
             .draw()?;

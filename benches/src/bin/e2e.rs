@@ -6,8 +6,9 @@
 //! - policy: the chunk's producer timing `end_ns - start_ns`;
 //! - chunk publish -> servo acceptance: the `Accepted` event's time minus the chunk's publish stamp;
 //! - action due -> RTDE send: action k-1's due time (when action k becomes the target) to the
-//!   first servo tick commanding action k of the same chunk (its `robot/state`: the package the
-//!   tick read, the RTDE send follows within the tick's compute time);
+//!   first servo tick commanding action k of the same chunk, at the time that tick read its
+//!   fresh RTDE package (`robot/state` host_ns; the send follows within the tick's compute time;
+//!   a tick without a fresh package is left out);
 //! - servo wake-up: the servo's own HdrHistogram (timer deadline -> running), whole run, from the
 //!   summary it writes at its stop (`FLOWRT_SUMMARY_DIR`);
 //! - RTDE round trip: a second RTDE client on the same controller writes a register and times its
@@ -66,7 +67,8 @@ struct Observed {
     policy: Vec<u64>,
     publish_to_accept: Vec<u64>,
     due_to_send: Vec<u64>,
-    /// (accepted at, needed by) per accepted chunk that answered a request, ns.
+    /// (accepted at, needed by) per accepted chunk that answered a request with a deadline
+    /// ahead (one sent while executing), ns.
     timeline: Vec<(u64, u64)>,
     events: BTreeMap<String, u64>,
 }
@@ -116,6 +118,8 @@ struct Tracker {
     current: Option<(u64, u32)>,
     /// When the first chunk was accepted.
     first_accept: Option<Instant>,
+    /// `host_ns` of the newest robot state.
+    last_host_ns: Option<u64>,
 }
 
 impl Tracker {
@@ -139,7 +143,10 @@ impl Tracker {
             self.chunks.insert(c.chunk_id, (*c, c.stamp().publish_ns));
         }
         while let Some(r) = ports.requests.receive()? {
-            self.needed_by.insert(r.seq, r.needed_by_ns);
+            // A request from idle or starved is needed at once: it has no deadline to meet.
+            if r.needed_by_ns > r.request_ns {
+                self.needed_by.insert(r.seq, r.needed_by_ns);
+            }
         }
         while let Some(e) = ports.events.receive()? {
             let Ok(kind) = EventKind::try_from(e.kind) else {
@@ -164,6 +171,8 @@ impl Tracker {
             }
         }
         while let Some(s) = ports.state.receive()? {
+            // A tick without a fresh package carries the previous package's read time.
+            let fresh = self.last_host_ns.replace(s.host_ns) != Some(s.host_ns);
             if s.action_index == u32::MAX {
                 self.current = None;
                 continue;
@@ -172,7 +181,7 @@ impl Tracker {
             let previous = self.current.replace(now);
             // Only a step within a chunk: a new chunk's first action is a hand-over, not a due.
             let next_of_same = previous.is_some_and(|(c, k)| c == now.0 && k + 1 == now.1);
-            if !(measuring && next_of_same) {
+            if !(measuring && next_of_same && fresh) {
                 continue;
             }
             if let Some((chunk, _)) = self.chunks.get(&s.chunk_id) {
