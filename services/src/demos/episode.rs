@@ -125,6 +125,16 @@ impl Services {
         self.thread.as_ref().is_none_or(JoinHandle::is_finished)
     }
 
+    /// Why the supervisor ended early (it stops only on a start-up failure).
+    fn failure(mut self, during: &str) -> anyhow::Error {
+        let cause = match self.thread.take().map(JoinHandle::join) {
+            Some(Ok(Err(e))) => format!("{e:#}"),
+            Some(Ok(Ok(_))) => "the supervisor stopped".to_owned(),
+            _ => "the supervisor thread panicked".to_owned(),
+        };
+        anyhow::anyhow!("the services failed {during}: {cause}")
+    }
+
     /// Stops every service (the servo first) and says how they ended.
     fn stop(mut self) -> anyhow::Result<Outcome> {
         self.stop.store(true, Ordering::Relaxed);
@@ -146,12 +156,12 @@ impl Drop for Services {
 }
 
 /// Waits until the servo publishes states, the camera world states, and the recorder has opened
-/// its episode file.
+/// its episode file; None when the supervisor ended first (a service failed to start).
 fn wait_ready(
     ports: &Ports,
     services: &Services,
     rec_dir: &Path,
-) -> anyhow::Result<(RobotState, WorldState)> {
+) -> anyhow::Result<Option<(RobotState, WorldState)>> {
     let since = Instant::now();
     let (mut state, mut world) = (None, None);
     loop {
@@ -165,10 +175,10 @@ fn wait_ready(
             .map(|mut d| d.next().is_some())
             .unwrap_or(false);
         if let (Some(s), Some(w), true) = (state, world, recording) {
-            return Ok((s, w));
+            return Ok(Some((s, w)));
         }
         if services.failed() {
-            anyhow::bail!("the services stopped during start-up; see their messages above");
+            return Ok(None);
         }
         if since.elapsed() > START_TIMEOUT {
             anyhow::bail!(
@@ -198,7 +208,9 @@ pub fn record(base: &Config, spec: &EpisodeSpec) -> anyhow::Result<EpisodeResult
         actions: bus.publisher(topic::ACTIONS).create()?,
     };
     let services = Services::start(&cfg, run_dir.path())?;
-    let (mut state, mut world) = wait_ready(&ports, &services, &rec_dir)?;
+    let Some((mut state, mut world)) = wait_ready(&ports, &services, &rec_dir)? else {
+        return Err(services.failure("during start-up"));
+    };
 
     let cadence = &cfg.cadence;
     let dt_ns = cadence.action_dt_ns();
@@ -217,7 +229,7 @@ pub fn record(base: &Config, spec: &EpisodeSpec) -> anyhow::Result<EpisodeResult
     let (mut chunks, mut success_at) = (0u64, None::<Instant>);
     while started.elapsed() < spec.time_limit {
         if services.failed() {
-            anyhow::bail!("a service failed mid-episode; see its messages above");
+            return Err(services.failure("mid-episode"));
         }
         ports.requests.wait(Duration::from_millis(5))?;
         let mut request = None;

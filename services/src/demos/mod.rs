@@ -16,6 +16,7 @@ use flowrt_world::Task;
 use rt_config::Config;
 
 use crate::learn::Embodiment;
+use crate::learn::human::{self, HumanDemos};
 
 /// What `flowrt demos` was asked for.
 #[derive(Debug, Clone, clap::Args)]
@@ -29,9 +30,10 @@ pub struct DemosOptions {
     /// robot (the scripted expert through the real servo) or human.
     #[arg(long, default_value = "robot")]
     pub embodiment: Embodiment,
-    /// How the objects move (`push` for the robot).
-    #[arg(long, default_value = "push")]
-    pub behavior: String,
+    /// How the objects move: `push` for the robot (its default); grasp-carry, flick, slide,
+    /// fast-push or `mixed` (the default: cycle) for a human.
+    #[arg(long)]
+    pub behavior: Option<String>,
     /// Directory the episodes go to (created).
     #[arg(long)]
     pub out: PathBuf,
@@ -81,33 +83,32 @@ impl DemosReport {
 /// Records the demos of `options`, printing one line per episode.
 pub fn run(options: &DemosOptions) -> anyhow::Result<DemosReport> {
     let task = Task::try_from(options.task)?;
-    if options.embodiment == Embodiment::Human {
-        let demos = crate::learn::human::HumanDemos {
-            task,
-            scenario: options.scenario,
-            count: options.count,
-            behavior: crate::learn::human::HumanDemos::parse_behavior(&options.behavior)?,
-            seed: options.seed,
-            out: options.out.clone(),
-        };
-        crate::learn::human::run(&Config::load(options.config.as_deref())?, &demos)?;
-        return Ok(DemosReport {
-            episodes: Vec::new(),
-        });
-    }
-    if options.behavior != "push" {
-        anyhow::bail!(
-            "the robot expert pushes: --behavior {} is a human behaviour (use --embodiment human)",
-            options.behavior
-        );
-    }
     if task.goal_is_left().is_none() {
         anyhow::bail!(
-            "the robot expert pushes the black box: tasks 1 to 4, not {}",
+            "demos move the black box: task {} is not one of tasks 1..=4",
             options.task
         );
     }
     let base = Config::load(options.config.as_deref())?;
+    if options.embodiment == Embodiment::Human {
+        let demos = HumanDemos {
+            task,
+            scenario: options.scenario,
+            count: options.count,
+            behavior: HumanDemos::parse_behavior(options.behavior.as_deref().unwrap_or("mixed"))?,
+            seed: options.seed,
+            out: options.out.clone(),
+        };
+        human::run(&base, &demos)?;
+        return Ok(DemosReport {
+            episodes: Vec::new(),
+        });
+    }
+    if let Some(b) = options.behavior.as_deref().filter(|b| *b != "push") {
+        anyhow::bail!(
+            "the robot expert pushes: --behavior {b} is a human behaviour (use --embodiment human)"
+        );
+    }
     std::fs::create_dir_all(&options.out)
         .with_context(|| format!("cannot create --out {}", options.out.display()))?;
     let scenario = format!("{:?}", options.scenario).to_lowercase();
