@@ -137,10 +137,10 @@ fn the_predictor_learns_is_reproducible_and_loads_in_the_service() {
     let report = predictor::train(&data, &predictor_options(&a, 40), &Device::Cpu).unwrap();
     eprintln!("{report:?}");
     assert!(
-        report.last_loss < 0.9 * report.first_loss,
+        report.run.last_loss < 0.9 * report.run.first_loss,
         "L_flow {} -> {}",
-        report.first_loss,
-        report.last_loss
+        report.run.first_loss,
+        report.run.last_loss
     );
     let held = report.held_out.as_ref().expect("one episode held out");
     assert_eq!((held.episodes, held.samples), (1, STEPS));
@@ -187,10 +187,10 @@ fn the_policy_learns_on_each_flow_and_loads_in_the_service() {
     .unwrap();
     eprintln!("{report:?}");
     assert!(
-        report.last_loss < 0.85 * report.first_loss,
+        report.run.last_loss < 0.85 * report.run.first_loss,
         "Eq. 13 {} -> {}",
-        report.first_loss,
-        report.last_loss
+        report.run.first_loss,
+        report.run.last_loss
     );
     // The normalizer holds the demos' action range (zero motion included).
     assert!((report.action_max[0] - 0.004).abs() < 1e-6 && report.action_min[0] == 0.0);

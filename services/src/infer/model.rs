@@ -97,21 +97,26 @@ pub enum InferError {
 
 /// The device `section.device` names ("cpu" or "cuda:N").
 pub fn device(section: &str, common: &ModelCommon) -> Result<Device, ModelError> {
-    let err = |reason: String| ModelError::Device {
+    open_device(&common.device).map_err(|reason| ModelError::Device {
         key: format!("{section}.device"),
         value: common.device.clone(),
         reason,
-    };
-    match common.device.strip_prefix("cuda:") {
-        None => Ok(Device::Cpu),
+    })
+}
+
+/// "cpu" or "cuda:N" as a device, or why not.
+pub fn open_device(name: &str) -> Result<Device, String> {
+    match name.strip_prefix("cuda:") {
+        None if name == "cpu" => Ok(Device::Cpu),
+        None => Err("must be \"cpu\" or \"cuda:N\"".into()),
         Some(n) => {
             let ordinal = n
                 .parse::<usize>()
-                .map_err(|e| err(format!("not a GPU number: {e}")))?;
+                .map_err(|e| format!("not a GPU number: {e}"))?;
             Device::new_cuda(ordinal).map_err(|e| {
-                err(format!(
-                    "{e}; this build has no CUDA or that GPU is missing: use \"cpu\""
-                ))
+                format!(
+                    "{e}; this build has no CUDA (build with `--features candle-core/cuda`) or that GPU is missing: use \"cpu\""
+                )
             })
         }
     }

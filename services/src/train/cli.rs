@@ -3,6 +3,7 @@
 
 use std::path::PathBuf;
 
+use candle_core::Device;
 use clap::{Args, ValueEnum};
 use flowrt_models::{flow_predictor, policy as policy_model};
 use rt_config::Config;
@@ -10,6 +11,7 @@ use rt_config::Config;
 use super::augment::Augment;
 use super::policy::{FlowSource, Flows, predicted_flows};
 use super::{TrainError, device, policy, predictor};
+use crate::learn::dataset::episode_paths;
 use crate::learn::{Embodiment, Episode, LoadOptions, load};
 
 /// Model sizes (as `[predictor]`/`[policy]` `preset`).
@@ -101,15 +103,19 @@ pub struct PolicyArgs {
     pub dinov2: Option<PathBuf>,
 }
 
-fn deployment(common: &Common) -> Result<Config, TrainError> {
-    Config::load(common.config.as_deref()).map_err(|e| TrainError::Option {
+/// The output folder made, the deployment read, the device opened: what both trainings need
+/// before loading demos.
+fn prepare(common: &Common) -> Result<(Config, Device), TrainError> {
+    super::prepare_out(&common.out)?;
+    let cfg = Config::load(common.config.as_deref()).map_err(|e| TrainError::Option {
         flag: "--config",
         value: common
             .config
             .as_ref()
             .map_or_else(String::new, |p| p.display().to_string()),
         reason: e.to_string(),
-    })
+    })?;
+    Ok((cfg, device(&common.device)?))
 }
 
 fn load_options(cfg: &Config, agent_hw: (usize, usize), mask_hw: (usize, usize)) -> LoadOptions {
@@ -125,8 +131,16 @@ fn load_options(cfg: &Config, agent_hw: (usize, usize), mask_hw: (usize, usize))
     }
 }
 
+/// The episodes of `dirs`; one that cannot be read (e.g. a label image the recorder lost) is
+/// skipped with a warning naming it, so one damaged file does not cost a whole training.
 fn load_demos(dirs: &[PathBuf], options: &LoadOptions) -> Result<Vec<Episode>, TrainError> {
-    let episodes = load(dirs, options)?;
+    let mut episodes = Vec::new();
+    for path in episode_paths(dirs)? {
+        match load(std::slice::from_ref(&path), options) {
+            Ok(mut e) => episodes.append(&mut e),
+            Err(e) => eprintln!("flowrt train: skipping {}: {e}", path.display()),
+        }
+    }
     if episodes.is_empty() {
         return Err(TrainError::Data(format!(
             "no successful {} demo episodes in {dirs:?}",
@@ -141,9 +155,7 @@ fn load_demos(dirs: &[PathBuf], options: &LoadOptions) -> Result<Vec<Episode>, T
 /// `flowrt train predictor`.
 pub fn run_predictor(args: &PredictorArgs) -> Result<predictor::Report, TrainError> {
     let c = &args.common;
-    super::prepare_out(&c.out)?;
-    let cfg = deployment(c)?;
-    let dev = device(&c.device)?;
+    let (cfg, dev) = prepare(c)?;
     let model = c.preset.predictor();
     let episodes = load_demos(
         &c.data,
@@ -180,9 +192,7 @@ pub fn run_policy(args: &PolicyArgs) -> Result<policy::Report, TrainError> {
         (FlowSource::Predicted, Some(path)) => Some(path),
         _ => None,
     };
-    super::prepare_out(&c.out)?;
-    let cfg = deployment(c)?;
-    let dev = device(&c.device)?;
+    let (cfg, dev) = prepare(c)?;
     let (model, px) = c.preset.policy();
     let predictor_cfg = c.preset.predictor();
     let mut options = load_options(&cfg, (px, px), predictor_cfg.mask_size);

@@ -60,25 +60,11 @@ impl TrainError {
 
 /// The device `--device` names: "cpu" or "cuda:N".
 pub fn device(name: &str) -> Result<Device, TrainError> {
-    let err = |reason: String| TrainError::Option {
+    crate::infer::model::open_device(name).map_err(|reason| TrainError::Option {
         flag: "--device",
         value: name.to_owned(),
         reason,
-    };
-    match name.strip_prefix("cuda:") {
-        None if name == "cpu" => Ok(Device::Cpu),
-        None => Err(err("must be \"cpu\" or \"cuda:N\"".into())),
-        Some(n) => {
-            let ordinal = n
-                .parse::<usize>()
-                .map_err(|e| err(format!("not a GPU number: {e}")))?;
-            Device::new_cuda(ordinal).map_err(|e| {
-                err(format!(
-                    "{e}; build with `--features candle-core/cuda` on a machine with CUDA, or use \"cpu\""
-                ))
-            })
-        }
-    }
+    })
 }
 
 /// Creates the folder `out` goes into, before hours are spent on what it will hold.
@@ -99,6 +85,48 @@ pub fn sibling(out: &Path, suffix: &str) -> PathBuf {
         n.strip_suffix(".safetensors").unwrap_or(&n).to_owned()
     });
     out.with_file_name(format!("{name}{suffix}"))
+}
+
+/// What every training reports.
+#[derive(Debug, Clone, serde::Serialize)]
+pub struct Run {
+    pub weights: PathBuf,
+    pub seed: u64,
+    pub steps: usize,
+    pub batch: usize,
+    pub train_episodes: usize,
+    pub train_samples: usize,
+    pub seconds: f64,
+    pub seconds_per_step: f64,
+    /// Mean loss over the first and over the last tenth of the steps.
+    pub first_loss: f64,
+    pub last_loss: f64,
+}
+
+impl Run {
+    /// The run that wrote `weights` with these `losses`, one per step, in `seconds`.
+    pub fn new(
+        weights: &Path,
+        (seed, batch): (u64, usize),
+        (train_episodes, train_samples): (usize, usize),
+        seconds: f64,
+        losses: &[f64],
+    ) -> Self {
+        let tenth = (losses.len() / 10).max(1).min(losses.len());
+        let mean = |v: &[f64]| v.iter().sum::<f64>() / v.len().max(1) as f64;
+        Self {
+            weights: weights.to_owned(),
+            seed,
+            steps: losses.len(),
+            batch,
+            train_episodes,
+            train_samples,
+            seconds,
+            seconds_per_step: seconds / losses.len().max(1) as f64,
+            first_loss: mean(&losses[..tenth]),
+            last_loss: mean(&losses[losses.len() - tenth..]),
+        }
+    }
 }
 
 /// Writes `value` as pretty JSON to `path`.

@@ -66,7 +66,7 @@ impl Ema {
     pub fn new(vars: &[(String, Var)]) -> Result<Self> {
         let shadow = vars
             .iter()
-            .map(|(n, v)| Ok((n.clone(), v.clone(), v.as_tensor().copy()?)))
+            .map(|(n, v)| Ok((n.clone(), v.clone(), v.as_tensor().detach().copy()?)))
             .collect::<Result<_>>()?;
         Ok(Self { shadow, updates: 0 })
     }
@@ -76,7 +76,8 @@ impl Ema {
         let decay =
             (1.0 - (1.0 + self.updates as f64).powf(-Self::POWER)).clamp(0.0, Self::MAX_DECAY);
         for (_, var, avg) in &mut self.shadow {
-            *avg = ((&*avg * decay)? + (var.as_tensor() * (1.0 - decay))?)?;
+            // Detached: a tracked op would chain every step's copy of the weights into memory.
+            *avg = ((&*avg * decay)? + (var.as_tensor().detach() * (1.0 - decay))?)?.detach();
         }
         self.updates += 1;
         Ok(())

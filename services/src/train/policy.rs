@@ -29,11 +29,14 @@ use serde::Serialize;
 use super::optim::{Ema, Trainer};
 use super::progress::Progress;
 use super::samples::{At, Batches, every_step, future, observed, split};
-use super::{TrainError, sibling, write_json};
+use super::{Run, TrainError, sibling, write_json};
 use crate::infer::model::embed_instruction;
 use crate::infer::proprio::PROPRIO_DIM;
 use crate::learn::Episode;
 use crate::predictor::masks::MaskEncoder;
+
+/// The smallest range of an action dimension's normalizer (m, rad, m): 1 mm or 1 mrad each way.
+const MIN_ACTION_RANGE: f32 = 2e-3;
 
 /// The flow the policy is conditioned on.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum, Serialize)]
@@ -81,17 +84,11 @@ pub struct HeldOut {
 
 #[derive(Debug, Clone, Serialize)]
 pub struct Report {
-    pub weights: PathBuf,
+    /// Its losses are Eq. 13's.
+    #[serde(flatten)]
+    pub run: Run,
     pub flow: FlowSource,
-    pub seed: u64,
-    pub steps: usize,
-    pub batch: usize,
-    pub train_episodes: usize,
-    pub train_samples: usize,
-    pub seconds: f64,
-    pub seconds_per_step: f64,
-    pub first_loss: f64,
-    pub last_loss: f64,
+    /// The action normalizer's limits.
     pub action_min: Vec<f32>,
     pub action_max: Vec<f32>,
     pub held_out: Option<HeldOut>,
@@ -300,9 +297,17 @@ pub fn train(
     FlowPolicy::new(cfg, vars.var_builder(DType::F32, device))
         .map_err(what("building the policy"))?;
     let (mut a_lo, mut a_hi) = limits(episodes, &train_eps, |s| s.action);
-    // Chunks past an episode's end hold zero motion: keep zero inside the range.
-    for k in 0..ACTION_DIM - 1 {
-        (a_lo[k], a_hi[k]) = (a_lo[k].min(0.0), a_hi[k].max(0.0));
+    // Chunks past an episode's end hold zero motion: keep zero inside the range. A (nearly)
+    // constant dimension gets a range of MIN_ACTION_RANGE around its value: MinMax would map
+    // it by a shift, and a sample short of -1 would then move up to 2 m or 2 rad in one step.
+    for k in 0..ACTION_DIM {
+        if k < ACTION_DIM - 1 {
+            (a_lo[k], a_hi[k]) = (a_lo[k].min(0.0), a_hi[k].max(0.0));
+        }
+        if a_hi[k] - a_lo[k] < MIN_ACTION_RANGE {
+            let mid = 0.5 * (a_lo[k] + a_hi[k]);
+            (a_lo[k], a_hi[k]) = (mid - MIN_ACTION_RANGE / 2.0, mid + MIN_ACTION_RANGE / 2.0);
+        }
     }
     let (p_lo, p_hi) = limits(episodes, &train_eps, |s| s.proprio);
     let named: HashMap<String, _> = vars.vars().into_iter().collect();
@@ -401,20 +406,15 @@ pub fn train(
         let ema_net = ckpt.build(DType::F32, |vb| FlowPolicy::new(cfg, vb))?;
         Some(evaluate(&ema_net, &data, &held_eps, opts.batch, &ddpm)?)
     };
-    let tenth = (losses.len() / 10).max(1);
-    let mean = |v: &[f64]| v.iter().sum::<f64>() / v.len().max(1) as f64;
     let report = Report {
-        weights: opts.out.clone(),
+        run: Run::new(
+            &opts.out,
+            (opts.seed, opts.batch),
+            (train_eps.len(), n_train),
+            seconds,
+            &losses,
+        ),
         flow: opts.flow,
-        seed: opts.seed,
-        steps: opts.steps,
-        batch: opts.batch,
-        train_episodes: train_eps.len(),
-        train_samples: n_train,
-        seconds,
-        seconds_per_step: seconds / opts.steps.max(1) as f64,
-        first_loss: mean(&losses[..tenth.min(losses.len())]),
-        last_loss: mean(&losses[losses.len().saturating_sub(tenth)..]),
         action_min: a_lo.to_vec(),
         action_max: a_hi.to_vec(),
         held_out,

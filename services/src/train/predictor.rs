@@ -19,7 +19,7 @@ use super::augment::Augment;
 use super::optim::Trainer;
 use super::progress::Progress;
 use super::samples::{At, Batches, every_step, future, observed, split};
-use super::{TrainError, sibling, write_json};
+use super::{Run, TrainError, sibling, write_json};
 use crate::infer::model::embed_instruction;
 use crate::learn::Episode;
 
@@ -65,17 +65,9 @@ pub struct HeldOut {
 /// What [`train`] reports (and writes next to the weights).
 #[derive(Debug, Clone, Serialize)]
 pub struct Report {
-    pub weights: PathBuf,
-    pub seed: u64,
-    pub steps: usize,
-    pub batch: usize,
-    pub train_episodes: usize,
-    pub train_samples: usize,
-    pub seconds: f64,
-    pub seconds_per_step: f64,
-    /// Mean L_flow over the first and the last tenth of the steps.
-    pub first_loss: f64,
-    pub last_loss: f64,
+    /// Its losses are L_flow.
+    #[serde(flatten)]
+    pub run: Run,
     pub held_out: Option<HeldOut>,
 }
 
@@ -230,19 +222,14 @@ pub fn train(episodes: &[Episode], opts: &Options, device: &Device) -> Result<Re
     } else {
         Some(evaluate(&net, &data, &held_eps, opts.batch)?)
     };
-    let tenth = (losses.len() / 10).max(1);
-    let mean = |v: &[f64]| v.iter().sum::<f64>() / v.len().max(1) as f64;
     let report = Report {
-        weights: opts.out.clone(),
-        seed: opts.seed,
-        steps: opts.steps,
-        batch: opts.batch,
-        train_episodes: train_eps.len(),
-        train_samples: n_train,
-        seconds,
-        seconds_per_step: seconds / opts.steps.max(1) as f64,
-        first_loss: mean(&losses[..tenth.min(losses.len())]),
-        last_loss: mean(&losses[losses.len().saturating_sub(tenth)..]),
+        run: Run::new(
+            &opts.out,
+            (opts.seed, opts.batch),
+            (train_eps.len(), n_train),
+            seconds,
+            &losses,
+        ),
         held_out,
     };
     write_json(&sibling(&opts.out, ".report.json"), &report)?;
