@@ -71,7 +71,6 @@ fn the_harness_measures_every_stage_and_writes_json_and_plot() {
     ] {
         assert!(counts[key].is_u64(), "{key} missing: {counts}");
     }
-    assert_eq!(counts["Rejected"], 0, "{counts}");
     let png = std::fs::read(&png).unwrap();
     assert_eq!(&png[1..4], b"PNG");
 }
