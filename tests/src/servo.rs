@@ -40,11 +40,17 @@ pub fn velocities(states: &[Published], dt_s: f64) -> Vec<(u64, [f64; 3])> {
         .collect()
 }
 
-/// One `robot/state` sample and when the servo published it (its tick, to within the tick's work).
+/// One `robot/state` sample, when the servo's bus thread published it, and when its tick ran.
 #[derive(Clone, Copy, Debug)]
 pub struct Published {
     pub state: RobotState,
+    /// The bus thread's send: half a millisecond after the tick, far more while that normal
+    /// thread waits for a CPU. Order, not timing.
     pub publish_ns: u64,
+    /// The tick's time (its wake-up, the scheduler's `now`): the servo stamps a sample with the
+    /// tick that first read it, so a fresh `host_ns` is exact; a tick that read nothing new is
+    /// placed a period per tick after the last known one.
+    pub tick_ns: u64,
 }
 
 /// A running servo with its simulator and the test's bus ports (see [`Observer`], which it
@@ -96,12 +102,22 @@ impl Rig {
 
     /// [`Rig::start`] with `rt_servo` as the `[rt.servo]` lines.
     pub fn start_with(test: &str, cadence: &str, rt_servo: &str, ursim_args: &[&str]) -> Rig {
+        Self::start_sections(test, "", cadence, rt_servo, ursim_args)
+    }
+
+    /// [`Rig::start_with`] with `servo` as extra `[servo]` lines.
+    pub fn start_sections(
+        test: &str,
+        servo: &str,
+        cadence: &str,
+        rt_servo: &str,
+        ursim_args: &[&str],
+    ) -> Rig {
         let sim = Ursim::start(ursim_args);
         let namespace = unique_namespace(test);
         // A generous watchdog: a loaded 2-core CI box can stall the simulator for tens of ms.
-        // Limits that let the arm reach an action's pace from rest within one action period.
         let toml = format!(
-            "[robot]\nrtde_port = {}\ndashboard_port = {}\nscript_port = {}\n\n[bus]\nnamespace = \"{namespace}\"\n\n[servo]\nwatchdog_ms = 200.0\nmax_lin_acc_m_s2 = 3.0\nmax_lin_jerk_m_s3 = 200.0\n\n[cadence]\n{cadence}\n\n[rt.servo]\n{rt_servo}\n",
+            "[robot]\nrtde_port = {}\ndashboard_port = {}\nscript_port = {}\n\n[bus]\nnamespace = \"{namespace}\"\n\n[servo]\nwatchdog_ms = 200.0\n{servo}\n\n[cadence]\n{cadence}\n\n[rt.servo]\n{rt_servo}\n",
             sim.rtde.port(),
             sim.dashboard.port(),
             sim.script.port()
@@ -195,10 +211,18 @@ impl Observer {
 
     /// Reads everything the servo published since the last call.
     pub fn pump(&mut self) {
+        let period_ns = self.config.servo.period_ns();
         while let Ok(Some(s)) = self.state_sub.receive() {
+            let tick_ns = match self.states.last() {
+                Some(p) if p.state.host_ns == s.host_ns => {
+                    p.tick_ns + s.seq.saturating_sub(p.state.seq) * period_ns
+                }
+                _ => s.host_ns,
+            };
             self.states.push(Published {
                 state: *s,
                 publish_ns: s.stamp().publish_ns,
+                tick_ns,
             });
         }
         while let Ok(Some(e)) = self.event_sub.receive() {
@@ -309,7 +333,13 @@ pub struct Producer {
     in_flight: Vec<(Instant, ActionChunk)>,
     /// Every chunk published, in order.
     pub sent: Vec<ActionChunk>,
+    /// When the inputs of the answer to request `seq` were observed, once they are there (see
+    /// [`Producer::gated`]).
+    gate: Option<Box<dyn FnMut(u64) -> Option<u64>>>,
 }
+
+/// How long a gated answer waits for its gate before it is dropped (the request skipped).
+const GATE_WAIT: Duration = Duration::from_secs(2);
 
 impl Producer {
     /// Answers after `latency` with `h_a = 16` copies of `action`.
@@ -323,7 +353,17 @@ impl Producer {
             seen_requests: 0,
             in_flight: Vec::new(),
             sent: Vec::new(),
+            gate: None,
         }
+    }
+
+    /// Holds each answer until `open(request_seq)` gives the observation time of its inputs
+    /// (e.g. of the frame behind the real predictor's flow for that request), and answers as
+    /// observed then, as a policy that waits for its inputs would; an answer still held after
+    /// [`GATE_WAIT`] is dropped.
+    pub fn gated(mut self, open: impl FnMut(u64) -> Option<u64> + 'static) -> Self {
+        self.gate = Some(Box::new(open));
+        self
     }
 
     /// A chunk of `self.len` copies of `action`, observed at `t_obs_ns`, with the next id.
@@ -363,9 +403,22 @@ impl Producer {
             self.in_flight.push((Instant::now() + self.latency, c));
         }
         let now = Instant::now();
-        while let Some(i) = self.in_flight.iter().position(|(at, _)| *at <= now) {
-            let (_, c) = self.in_flight.remove(i);
-            self.publish(rig, c);
+        let mut i = 0;
+        while i < self.in_flight.len() {
+            let (at, mut c) = self.in_flight[i];
+            let observed = match self.gate.as_mut() {
+                None => Some(c.t_obs_ns),
+                Some(g) => g(c.timing.request_seq),
+            };
+            if let (true, Some(t_obs_ns)) = (at <= now, observed) {
+                self.in_flight.remove(i);
+                c.t_obs_ns = t_obs_ns;
+                self.publish(rig, c);
+            } else if at + GATE_WAIT <= now {
+                self.in_flight.remove(i);
+            } else {
+                i += 1;
+            }
         }
     }
 }

@@ -11,7 +11,7 @@ use std::os::unix::fs::PermissionsExt;
 use std::path::{Path, PathBuf};
 use std::process::Output;
 
-use flowrt_tests::fault::nodes;
+use flowrt_tests::fault::{Reaction, nodes};
 use flowrt_tests::{bin, command, unique_namespace};
 
 /// The services `flowrt up` may start; each is a stub in [`Launcher`]'s folder.
@@ -271,6 +271,13 @@ fn every_config_rule_fails_check_and_up_with_its_key_and_starts_nothing() {
         }
         assert_refused_whole(&launcher, &d, &[key, phrase]);
     }
+    Reaction::new(
+        "bad config (each rt-config rule)",
+        "fault_configs::every_config_rule_fails_check_and_up_with_its_key_and_starts_nothing",
+    )
+    .expected("the key and the fix named, exit 1, no service started, no bus, no recording")
+    .detail(format!("{} rules; refused before start", RULES.len()))
+    .append();
 }
 
 #[test]
@@ -413,4 +420,11 @@ fn unreadable_and_mismatched_weights_are_named_with_file_and_tensor_and_nothing_
             &[&needle, "has shape [1] but the model expects"],
         );
     }
+    Reaction::new(
+        "unreadable or mismatched weights file",
+        "fault_configs::unreadable_and_mismatched_weights_are_named_with_file_and_tensor_and_nothing_starts",
+    )
+    .expected("file and tensor named, exit 1, flowrt up starts no service")
+    .detail("refused before start")
+    .append();
 }

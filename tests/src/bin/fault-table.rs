@@ -1,0 +1,43 @@
+//! Turns `target/fault-reactions.jsonl` (appended by the fault tests) into the README's table:
+//! fault | expected behaviour | test | measured reaction time, the newest line per test.
+//!
+//! `cargo run --release -p flowrt-tests --bin fault-table [FILE]`
+
+use std::collections::BTreeMap;
+
+fn main() -> anyhow::Result<()> {
+    let path = std::env::args_os()
+        .nth(1)
+        .map(std::path::PathBuf::from)
+        .unwrap_or_else(flowrt_tests::fault::reactions_path);
+    let text = std::fs::read_to_string(&path).map_err(|e| {
+        anyhow::anyhow!(
+            "cannot read {}: {e}; run the fault tests first (cargo test --release -p flowrt-tests --test 'fault_*')",
+            path.display()
+        )
+    })?;
+    // The newest line per (fault, test): later lines replace earlier ones.
+    let mut rows: BTreeMap<(String, String), serde_json::Value> = BTreeMap::new();
+    for (n, line) in text
+        .lines()
+        .enumerate()
+        .filter(|(_, l)| !l.trim().is_empty())
+    {
+        let v: serde_json::Value = serde_json::from_str(line)
+            .map_err(|e| anyhow::anyhow!("{}:{}: not a JSON line: {e}", path.display(), n + 1))?;
+        let field = |k: &str| v[k].as_str().unwrap_or_default().to_owned();
+        rows.insert((field("fault"), field("test")), v);
+    }
+    println!("| fault | expected behaviour | test | reaction |");
+    println!("| --- | --- | --- | ---: |");
+    for ((fault, test), v) in &rows {
+        let reaction = match (v["reaction_ms"].as_f64(), v["detail"].as_str()) {
+            (Some(ms), _) => format!("{ms:.0} ms"),
+            (None, Some(detail)) => detail.to_owned(),
+            (None, None) => "-".to_owned(),
+        };
+        let expected = v["expected"].as_str().unwrap_or_default();
+        println!("| {fault} | {expected} | `{test}` | {reaction} |");
+    }
+    Ok(())
+}

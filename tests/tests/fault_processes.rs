@@ -1,0 +1,333 @@
+//! Fault injection on the processes of a `flowrt up` deployment: a service SIGKILLed mid-run.
+//!
+//! The chunks come from a scripted policy on the bus (`[policy] backend = "external"`) that
+//! answers a request only once the real predictor published the flow for it, so the chain
+//! camera -> predictor -> chunk is real and a dead camera or predictor starves the servo.
+//! Each test prints and logs (target/fault-reactions.jsonl) the time from the kill to the servo's
+//! `starved` event (the controlled stop begins), from message timestamps; nothing asserts on
+//! durations.
+
+use std::cell::Cell;
+use std::rc::Rc;
+use std::time::Duration;
+
+use flowrt_runtime::bus::Bus;
+use flowrt_runtime::msg::{EventKind, FlowHeader, topic};
+use flowrt_runtime::time::now_ns;
+use flowrt_tests::fault::{
+    ArmWatch, REST_M_S, Reaction, UP_WAIT, Up, nodes, rest_start, state_speeds,
+};
+use flowrt_tests::servo::{Observer, Producer, distance, position, velocities};
+
+/// 20 mm/s along +x and 10 mm/s along -y at 100 ms per action, gripper half open.
+const ACTION: [f64; 7] = [0.002, -0.001, 0.0, 0.0, 0.0, 0.0, 0.04];
+/// Long enough to see the chunks of a running pipeline executed.
+const RUN: Duration = Duration::from_secs(3);
+
+/// A scripted policy that answers a request once the real predictor's flow for it arrived, as
+/// observed at that flow's frame (so stale frames make stale chunks, as with flowrt-policy).
+fn flow_gated_policy(namespace: &str) -> Producer {
+    let bus = Bus::builder()
+        .namespace(namespace)
+        .name("fault-policy")
+        .create()
+        .expect("the policy's bus");
+    let flows = bus
+        .slice_subscriber::<FlowHeader>(topic::FLOW)
+        .create()
+        .expect("flow");
+    // The newest flow: (request it answers, capture time of its frame).
+    let newest = Rc::new(Cell::new((0u64, 0u64)));
+    let mut policy = Producer::new(Duration::from_millis(30), ACTION);
+    // h_e actions and no spare ones: a dead predictor's restart (backoff, start-up, first
+    // inference) outlasts what the servo holds, so the arm must stop, not ride through.
+    policy.len = 4;
+    policy.gated(move |request_seq| {
+        let _bus = &bus;
+        while let Ok(Some(f)) = flows.receive() {
+            newest.set((f.header().request_seq, f.header().t_obs_ns));
+        }
+        let (answered, t_obs_ns) = newest.get();
+        (answered >= request_seq).then_some(t_obs_ns)
+    })
+}
+
+/// Whether an action of a chunk was executed in a state published after `t_ns`.
+fn moving_after(up: &Observer, t_ns: u64) -> bool {
+    up.states
+        .iter()
+        .any(|p| p.publish_ns > t_ns && p.state.action_index != u32::MAX)
+}
+
+/// Position in `events` of the first event of `kind` published after `t_ns`.
+fn first_after(up: &Observer, t_ns: u64, kind: EventKind) -> Option<usize> {
+    up.events
+        .iter()
+        .position(|e| e.t_ns > t_ns && e.kind == kind.code())
+}
+
+/// Where the chunks of a run come from.
+enum Chunks {
+    /// The flow-gated scripted policy ([`flow_gated_policy`]).
+    Scripted,
+    /// The real flowrt-policy with its seeded random weights.
+    Real,
+}
+
+/// Runs the deployment, SIGKILLs `service` mid-run and checks the whole story: late, starved,
+/// at rest within the limits, the service restarted by `flowrt up`, motion resumed on a fresh
+/// chunk, the dead process's iceoryx2 registrations reclaimed.
+fn kill_mid_run(service: &'static str, test: &'static str, chunks: Chunks) {
+    let backend = match chunks {
+        Chunks::Scripted => "backend = \"external\"",
+        Chunks::Real => "backend = \"rust\"",
+    };
+    let mut up = Up::start(
+        service,
+        &[
+            ("policy", backend),
+            ("recorder", "enabled = false"),
+            // Frame to chunk takes long on 2 loaded cores; a dead camera's last frames are stale
+            // after this.
+            ("cadence", "max_obs_age_ms = 1500.0"),
+        ],
+    );
+    up.wait_all_ready();
+    let namespace = up.config.bus.namespace.clone();
+    let mut scripted = match chunks {
+        Chunks::Scripted => Some(flow_gated_policy(&namespace)),
+        Chunks::Real => None,
+    };
+    up.run_for(RUN, scripted.as_mut());
+    assert!(
+        moving_after(&up, 0),
+        "no chunk executed before the kill; events {:?}; log:\n{}",
+        up.kinds(),
+        up.log()
+    );
+    let before = nodes(&namespace);
+
+    let from_line = up.log_len();
+    let t0 = up.kill9(service);
+    up.until(Duration::from_secs(20), "starved", scripted.as_mut(), |o| {
+        first_after(o, t0, EventKind::Starved).is_some()
+    });
+    let starved = first_after(&up, t0, EventKind::Starved).expect("starved");
+    let starved_ns = up.events[starved].t_ns;
+    // Late (the h_e actions ran out) comes no later than Starved; with chunks of h_e actions
+    // both fall on the same tick.
+    let late = first_after(&up, t0, EventKind::Late).expect("a late event after the kill");
+    assert!(
+        up.events[late].t_ns <= starved_ns,
+        "late after starved: {:?}",
+        up.kinds()
+    );
+    Reaction::new(service_fault(service), test)
+        .expected("late, then starved: braking to zero within the limits; resumed on the first fresh chunk after the restart")
+        .measured(t0, starved_ns)
+        .append();
+    // Braking: the speed the arm had when it starved only grows by what the jerk limit forces
+    // while the acceleration ramps down, until it stands or a fresh chunk resumes it.
+    up.until(
+        Duration::from_secs(10),
+        "the arm at rest or resumed",
+        scripted.as_mut(),
+        |o| {
+            rest_start(&state_speeds(&o.states), starved_ns).is_some()
+                || first_after(o, starved_ns, EventKind::Resumed).is_some()
+        },
+    );
+    let resumed_ns = first_after(&up, starved_ns, EventKind::Resumed).map(|i| up.events[i].t_ns);
+    match rest_start(&state_speeds(&up.states), starved_ns) {
+        Some(rest) if resumed_ns.is_none_or(|r| rest < r) => println!(
+            "{service}: at rest {:.0} ms after the kill",
+            (rest - t0) as f64 * 1e-6
+        ),
+        _ => println!("{service}: resumed before the arm stood"),
+    }
+    assert_brakes(&up, starved_ns, resumed_ns.unwrap_or(u64::MAX));
+
+    // flowrt up restarts it; the first fresh chunk resumes the motion.
+    up.wait_up(service, from_line, scripted.as_mut());
+    up.until(UP_WAIT, "resumed", scripted.as_mut(), |o| {
+        first_after(o, t0, EventKind::Resumed).is_some()
+    });
+    let resumed = up.events[first_after(&up, t0, EventKind::Resumed).expect("resumed")].t_ns;
+    up.run_for(Duration::from_secs(1), scripted.as_mut());
+    assert!(moving_after(&up, resumed), "no motion after the resume");
+    up.assert_within_limits();
+
+    let after = nodes(&namespace);
+    println!("{service}: iceoryx2 registrations before the kill {before:?}, after {after:?}");
+    assert_eq!(
+        after.dead, 0,
+        "the dead {service}'s ports were not reclaimed"
+    );
+    assert_eq!(
+        after, before,
+        "registrations accumulated across the restart of {service}"
+    );
+    let status = up.stop();
+    assert!(
+        status.success(),
+        "flowrt up exited {status}; log:\n{}",
+        up.log()
+    );
+}
+
+/// The commanded speed between `from_ns` and `to_ns` never exceeds the speed at `from_ns` by more
+/// than the jerk-limited ramp-down of the acceleration (a^2 / 2j), with a margin.
+fn assert_brakes(up: &Observer, from_ns: u64, to_ns: u64) {
+    let s = &up.config.servo;
+    let dt_s = s.period_ns() as f64 * 1e-9;
+    let window: Vec<_> = up
+        .states
+        .iter()
+        .filter(|p| p.publish_ns >= from_ns && p.publish_ns < to_ns)
+        .copied()
+        .collect();
+    let speeds: Vec<f64> = velocities(&window, dt_s)
+        .iter()
+        .map(|(_, v)| distance(*v, [0.0; 3]))
+        .collect();
+    let Some(&first) = speeds.first() else {
+        return;
+    };
+    let ramp = s.max_lin_acc_m_s2.powi(2) / (2.0 * s.max_lin_jerk_m_s3);
+    let max = speeds.iter().copied().fold(0.0, f64::max);
+    assert!(
+        max <= (first + ramp) * 1.05 + 1e-6,
+        "the arm sped up to {max} m/s after starving at {first} m/s"
+    );
+}
+
+fn service_fault(service: &str) -> &'static str {
+    match service {
+        "predictor" => "kill -9 flowrt-predictor",
+        "camera" => "kill -9 flowrt-camera",
+        "policy" => "kill -9 flowrt-policy",
+        other => panic!("no fault named for {other}"),
+    }
+}
+
+#[test]
+fn a_killed_predictor_starves_the_servo_to_a_stop_and_its_restart_resumes_the_arm() {
+    kill_mid_run(
+        "predictor",
+        "fault_processes::a_killed_predictor_starves_the_servo_to_a_stop_and_its_restart_resumes_the_arm",
+        Chunks::Scripted,
+    );
+}
+
+#[test]
+fn a_killed_camera_starves_the_servo_to_a_stop_and_its_restart_resumes_the_arm() {
+    kill_mid_run(
+        "camera",
+        "fault_processes::a_killed_camera_starves_the_servo_to_a_stop_and_its_restart_resumes_the_arm",
+        Chunks::Scripted,
+    );
+}
+
+#[test]
+fn a_killed_policy_starves_the_servo_to_a_stop_and_its_restart_resumes_the_arm() {
+    kill_mid_run(
+        "policy",
+        "fault_processes::a_killed_policy_starves_the_servo_to_a_stop_and_its_restart_resumes_the_arm",
+        Chunks::Real,
+    );
+}
+
+/// Fault: kill -9 of flowrt-servo while the arm moves. Expected: the robot program's watchdog
+/// (no fresh sequence number for `servo.watchdog_ms`) stops the arm; `flowrt up` restarts the
+/// servo, which reconnects, uploads its program again and holds the pose it finds (Ready, no
+/// motion without a chunk), then moves on fresh chunks. Measured: kill -> the arm at rest, as
+/// the controller (flowrt-ursim's control channel) sees it, since no servo publishes meanwhile.
+#[test]
+fn a_killed_servo_is_stopped_by_the_robot_watchdog_and_its_restart_holds_the_pose() {
+    let test = "fault_processes::a_killed_servo_is_stopped_by_the_robot_watchdog_and_its_restart_holds_the_pose";
+    let mut up = Up::start(
+        "servo_kill",
+        &[
+            ("policy", "backend = \"external\""),
+            ("recorder", "enabled = false"),
+        ],
+    );
+    up.wait_all_ready();
+    let arm = ArmWatch::start(up.control);
+    let mut policy = Producer::new(Duration::from_millis(30), ACTION);
+    up.run_for(RUN, Some(&mut policy));
+    // Kill it while the arm moves (on a loaded machine the stream of chunks has gaps).
+    up.until(
+        Duration::from_secs(30),
+        "the arm moving",
+        Some(&mut policy),
+        |o| {
+            let t = now_ns();
+            o.newest().action_index != u32::MAX
+                && arm.max_speed(t.saturating_sub(100_000_000), t) > 0.005
+        },
+    );
+    let ready_before = up.of(EventKind::Ready).len();
+
+    let from_line = up.log_len();
+    let t0 = up.kill9("servo");
+    let rest = arm.at_rest_after(t0, Duration::from_secs(20));
+    let at_kill = arm.max_speed(t0.saturating_sub(300_000_000), t0);
+    assert!(
+        at_kill > 0.005,
+        "the arm was not moving at the kill: {at_kill} m/s"
+    );
+    Reaction::new("kill -9 flowrt-servo", test)
+        .expected("the robot program's watchdog stops the arm; the restarted servo reconnects, uploads its program, holds the pose")
+        .measured(t0, rest)
+        .append();
+
+    // Restarted by flowrt up: connected, program running, holding where the arm stands.
+    policy.answering = false;
+    up.wait_up("servo", from_line, Some(&mut policy));
+    up.until(
+        Duration::from_secs(30),
+        "the restarted servo's Ready",
+        Some(&mut policy),
+        |o| o.of(EventKind::Ready).len() > ready_before,
+    );
+    let ready_ns = up.of(EventKind::Ready)[ready_before].t_ns;
+    up.run_for(Duration::from_secs(1), Some(&mut policy));
+    let held = arm.max_speed(ready_ns, now_ns());
+    assert!(
+        held < REST_M_S,
+        "the restarted servo moved the arm: {held} m/s"
+    );
+    let holding: Vec<_> = up
+        .states
+        .iter()
+        .filter(|p| p.publish_ns > ready_ns)
+        .collect();
+    assert!(
+        holding.len() > 100,
+        "the restarted servo publishes no state"
+    );
+    for p in holding {
+        assert_eq!(p.state.action_index, u32::MAX, "executing without a chunk");
+        let off = distance(position(&p.state.target_pose), position(&p.state.tcp_pose));
+        assert!(
+            off < 1e-3,
+            "commanding {off} m away from where the arm stands"
+        );
+    }
+
+    // And it takes chunks again.
+    policy.answering = true;
+    up.until(
+        Duration::from_secs(30),
+        "motion on fresh chunks",
+        Some(&mut policy),
+        |o| moving_after(o, ready_ns),
+    );
+    let status = up.stop();
+    assert!(
+        status.success(),
+        "flowrt up exited {status}; log:\n{}",
+        up.log()
+    );
+}
