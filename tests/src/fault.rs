@@ -629,3 +629,91 @@ pub fn one_at_a_time() -> std::sync::MutexGuard<'static, ()> {
     static ONE: Mutex<()> = Mutex::new(());
     ONE.lock().unwrap_or_else(|e| e.into_inner())
 }
+
+/// The scripted stream of the servo fault tests: 20 mm/s along +x, 10 mm/s along -y at 100 ms
+/// per action, gripper half open.
+pub const STREAM_ACTION: [f64; 7] = [0.002, -0.001, 0.0, 0.0, 0.0, 0.0, 0.04];
+
+/// A servo [`Rig`] (simulator arguments `ursim_args`) moving on a scripted stream of
+/// [`STREAM_ACTION`] for 1.5 s, its controller watched: the start of a servo fault test.
+pub fn moving_rig(test: &str, ursim_args: &[&str]) -> (Rig, Producer, ArmWatch) {
+    let mut rig = Rig::start(test, "", ursim_args);
+    let watch = ArmWatch::start(rig.sim.control);
+    let mut producer = Producer::new(Duration::from_millis(60), STREAM_ACTION);
+    rig.run_for(Duration::from_millis(1500), Some(&mut producer));
+    assert!(moving_after(&rig, 0), "no motion before the fault");
+    (rig, producer, watch)
+}
+
+/// Waits for the servo's first `Fault` after `t0_ns` (the injection), checks its `reason` and
+/// waits for the arm to rest on the controller; returns the event's index and the rest's start.
+pub fn faulted(
+    o: &mut Observer,
+    producer: &mut Producer,
+    watch: &ArmWatch,
+    t0_ns: u64,
+    reason: Reason,
+) -> (usize, u64) {
+    o.until(Duration::from_secs(5), "the fault", Some(producer), |o| {
+        first_after(o, t0_ns, EventKind::Fault).is_some()
+    });
+    let at = first_after(o, t0_ns, EventKind::Fault).expect("the fault");
+    assert_eq!(o.events[at].reason, reason.code(), "{:?}", o.kinds());
+    (at, watch.at_rest_after(t0_ns, Duration::from_secs(5)))
+}
+
+/// Asserts that no tick that read a controller sample newer than `t_ns` tracked a waypoint (the
+/// servo holds). By the sample's time, not the publish time: the servo's bus thread may publish
+/// a tick from before `t_ns` well after it.
+pub fn assert_held_after(o: &Observer, t_ns: u64, why: &str) {
+    assert!(
+        o.states
+            .iter()
+            .filter(|p| p.state.host_ns > t_ns)
+            .all(|p| p.state.action_index == u32::MAX),
+        "the servo commanded motion {why}"
+    );
+}
+
+/// Waits until the servo clears the fault of `fault_ns` and resumes on a chunk newer than
+/// `newer_than` (a chunk id), and checks that the arm moves again; returns the index of the
+/// `FaultCleared` event.
+pub fn resumes_after(
+    o: &mut Observer,
+    producer: &mut Producer,
+    fault_ns: u64,
+    newer_than: u64,
+) -> usize {
+    o.until(
+        Duration::from_secs(15),
+        "the fault clearing",
+        Some(producer),
+        |o| first_after(o, fault_ns, EventKind::FaultCleared).is_some(),
+    );
+    let cleared = first_after(o, fault_ns, EventKind::FaultCleared).expect("the clearing");
+    let t = o.events[cleared].t_ns - 1;
+    o.until(Duration::from_secs(5), "resumed", Some(producer), |o| {
+        first_after(o, t, EventKind::Resumed).is_some()
+    });
+    let resumed = first_after(o, t, EventKind::Resumed).expect("resumed");
+    let accepted = first_after(o, t, EventKind::Accepted).expect("a chunk accepted");
+    assert!(accepted <= resumed, "resumed before a chunk was accepted");
+    assert!(
+        o.events[accepted].chunk_id > newer_than,
+        "a chunk from before the fault ran"
+    );
+    o.run_for(Duration::from_millis(500), Some(producer));
+    assert!(
+        moving_after(o, o.events[resumed].t_ns),
+        "no motion after resuming"
+    );
+    cleared
+}
+
+/// Runs the fault tests of one test binary one at a time: each starts a simulator, a SCHED_FIFO
+/// servo and pollers, and several at once on two cores starve the simulator past the servo's
+/// watchdog (a fault nobody injected).
+pub fn one_at_a_time() -> std::sync::MutexGuard<'static, ()> {
+    static ONE: Mutex<()> = Mutex::new(());
+    ONE.lock().unwrap_or_else(|e| e.into_inner())
+}

@@ -11,20 +11,11 @@ use std::time::Duration;
 
 use flowrt_runtime::msg::{EventKind, Reason};
 use flowrt_runtime::time::now_ns;
-use flowrt_tests::fault::{ArmWatch, Reaction, first_after, moving_after};
+use flowrt_tests::fault::{
+    ArmWatch, Reaction, assert_held_after, faulted, first_after, moving_rig, one_at_a_time,
+    resumes_after,
+};
 use flowrt_tests::servo::{Producer, Rig};
-
-const ACTION: [f64; 7] = [0.002, -0.001, 0.0, 0.0, 0.0, 0.0, 0.04];
-
-/// The rig of these tests: the servo moving on a scripted stream for a while, the controller watched.
-fn moving(test: &str) -> (Rig, Producer, ArmWatch) {
-    let mut rig = Rig::start(test, "", &[]);
-    let watch = ArmWatch::start(rig.sim.control);
-    let mut producer = Producer::new(Duration::from_millis(60), ACTION);
-    rig.run_for(Duration::from_millis(1500), Some(&mut producer));
-    assert!(moving_after(&rig, 0), "no motion before the fault");
-    (rig, producer, watch)
-}
 
 /// How far the controller's clock lags the host's in the servo's states after `from_ns`, on
 /// average (`host_ns - controller_time_s`, up to a constant) `[ms]`.
@@ -39,8 +30,9 @@ fn state_lag_ms(rig: &Rig, from_ns: u64, to_ns: u64) -> f64 {
     lags.iter().sum::<f64>() / lags.len() as f64
 }
 
-/// The link fault was reported, the arm came to rest on the controller, nothing moved until the
-/// fault cleared, and motion resumed after it; returns the index of the `Fault` event.
+/// The link fault was reported, the arm came to rest on the controller, nothing moved or
+/// cleared for a while, and after `heal` motion resumed on fresh state and a fresh chunk;
+/// returns the index of the `Fault` event and the start of the rest.
 fn stops_then_resumes(
     rig: &mut Rig,
     producer: &mut Producer,
@@ -48,57 +40,36 @@ fn stops_then_resumes(
     t0: u64,
     heal: impl FnOnce(&Rig),
 ) -> (usize, u64) {
-    rig.until(
-        Duration::from_secs(5),
-        "the link fault",
-        Some(producer),
-        |r| r.has(EventKind::Fault),
-    );
-    let fault_at = first_after(rig, 0, EventKind::Fault).expect("the event");
-    assert_eq!(
-        rig.events[fault_at].reason,
-        Reason::LinkLost.code(),
-        "{:?}",
-        rig.kinds()
-    );
-    let rest_ns = watch.at_rest_after(t0, Duration::from_secs(5));
+    let (fault_at, rest_ns) = faulted(rig, producer, watch, t0, Reason::LinkLost);
+    let fault_ns = rig.events[fault_at].t_ns;
     rig.run_for(Duration::from_millis(600), Some(producer));
     assert!(
-        !rig.has(EventKind::FaultCleared),
+        first_after(rig, fault_ns, EventKind::FaultCleared).is_none(),
         "the fault cleared while the link was still bad: {:?}",
         rig.kinds()
     );
+    assert_held_after(rig, fault_ns, "while the link was bad");
     let held = watch.max_speed(rest_ns, now_ns());
     assert!(
         held < 1e-3,
         "the arm moved at {held} m/s while the link was bad"
     );
     heal(rig);
-    rig.until(
-        Duration::from_secs(15),
-        "the fault clearing",
-        Some(producer),
-        |r| r.has(EventKind::FaultCleared),
-    );
-    let cleared_at =
-        first_after(rig, rig.events[fault_at].t_ns, EventKind::FaultCleared).expect("the event");
-    rig.until(Duration::from_secs(5), "resumed", Some(producer), |r| {
-        r.has(EventKind::Resumed)
-    });
-    let resumed_at =
-        first_after(rig, rig.events[cleared_at].t_ns - 1, EventKind::Resumed).expect("the event");
-    rig.run_for(Duration::from_millis(500), Some(producer));
-    assert!(
-        moving_after(rig, rig.events[resumed_at].t_ns),
-        "no motion after resuming"
-    );
+    let before = producer
+        .sent
+        .iter()
+        .filter(|c| c.timing.end_ns < fault_ns)
+        .map(|c| c.chunk_id)
+        .max()
+        .unwrap_or(0);
+    let cleared_at = resumes_after(rig, producer, fault_ns, before);
     // Fresh state: nothing published after the clearing predates the fault.
     let t = rig.events[cleared_at].t_ns;
     assert!(
         rig.states
             .iter()
             .filter(|p| p.publish_ns >= t)
-            .all(|p| p.state.host_ns > rig.events[fault_at].t_ns),
+            .all(|p| p.state.host_ns > fault_ns),
         "a state from before the fault was acted on after it"
     );
     (fault_at, rest_ns)
@@ -110,7 +81,8 @@ fn stops_then_resumes(
 /// controller's clock). Measures: the added lag of the states.
 #[test]
 fn delay_and_jitter_within_the_watchdog_ride_through() {
-    let (mut rig, mut producer, _watch) = moving("link_delay");
+    let _one = one_at_a_time();
+    let (mut rig, mut producer, _watch) = moving_rig("link_delay", &[]);
     let before = now_ns();
     rig.run_for(Duration::from_millis(500), Some(&mut producer));
     let t0 = now_ns();
@@ -145,13 +117,14 @@ fn delay_and_jitter_within_the_watchdog_ride_through() {
     .append();
 }
 
-/// Fault: 40 dropped state packages (80 ms), then 1000 (2 s, beyond the 200 ms watchdog).
+/// Fault: 40 dropped state packages (80 ms), then every package until told otherwise.
 /// Expected: the short loss rides through (no fault); the long one is a lost link: `Fault
 /// (LinkLost)`, the arm stopped by the program's watchdog, then reconnection and motion again
-/// once packages flow. Measures: drop -> `Fault` and -> at rest.
+/// once packages flow. Measures: drops -> `Fault` and -> at rest.
 #[test]
 fn dropped_packages_ride_through_below_the_watchdog_and_stop_the_arm_above_it() {
-    let (mut rig, mut producer, watch) = moving("link_drop");
+    let _one = one_at_a_time();
+    let (mut rig, mut producer, watch) = moving_rig("link_drop", &[]);
     let dropped = rig.sim.counter("data_dropped");
     assert_eq!(rig.sim.control("drop 40"), "ok");
     rig.run_for(Duration::from_millis(800), Some(&mut producer));
@@ -162,11 +135,12 @@ fn dropped_packages_ride_through_below_the_watchdog_and_stop_the_arm_above_it() 
         rig.kinds()
     );
     let t0 = now_ns();
-    assert_eq!(rig.sim.control("drop 1000"), "ok");
-    // The drops end by themselves: the link heals without help.
-    let (fault_at, rest_ns) = stops_then_resumes(&mut rig, &mut producer, &watch, t0, |_| {});
+    assert_eq!(rig.sim.control("drop 1000000"), "ok");
+    let (fault_at, rest_ns) = stops_then_resumes(&mut rig, &mut producer, &watch, t0, |r| {
+        assert_eq!(r.sim.control("drop 0"), "ok");
+    });
     Reaction::new(
-        "RTDE packages dropped for 2 s",
+        "RTDE packages dropped (all, until healed)",
         "fault_link::dropped_packages_ride_through_below_the_watchdog_and_stop_the_arm_above_it",
     )
     .expected("Fault(LinkLost) after servo.watchdog_ms (200 ms) of silence; arm stopped by the program watchdog")
@@ -181,7 +155,8 @@ fn dropped_packages_ride_through_below_the_watchdog_and_stop_the_arm_above_it() 
 /// chunk. Measures: freeze -> `Fault` and -> at rest.
 #[test]
 fn a_frozen_stream_stops_the_arm_and_motion_resumes_after_the_thaw() {
-    let (mut rig, mut producer, watch) = moving("link_freeze");
+    let _one = one_at_a_time();
+    let (mut rig, mut producer, watch) = moving_rig("link_freeze", &[]);
     let t0 = now_ns();
     assert_eq!(rig.sim.control("freeze on"), "ok");
     let (fault_at, rest_ns) = stops_then_resumes(&mut rig, &mut producer, &watch, t0, |r| {
@@ -203,7 +178,8 @@ fn a_frozen_stream_stops_the_arm_and_motion_resumes_after_the_thaw() {
 /// again after the refusals end. Measures: close -> `Fault` and -> at rest.
 #[test]
 fn a_closed_and_refused_link_stops_the_arm_on_the_controller() {
-    let (mut rig, mut producer, watch) = moving("link_close");
+    let _one = one_at_a_time();
+    let (mut rig, mut producer, watch) = moving_rig("link_close", &[]);
     assert_eq!(rig.sim.control("refuse on"), "ok");
     let t0 = now_ns();
     assert_eq!(rig.sim.control("close"), "ok");

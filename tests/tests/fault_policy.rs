@@ -12,10 +12,8 @@ use std::time::{Duration, Instant};
 
 use flowrt_runtime::msg::{ActionChunk, CONTRACT_VERSION, EventKind, Reason};
 use flowrt_runtime::time::now_ns;
-use flowrt_tests::fault::Reaction;
-use flowrt_tests::servo::{Producer, Rig};
-
-const ACTION: [f64; 7] = [0.002, -0.001, 0.0, 0.0, 0.0, 0.0, 0.04];
+use flowrt_tests::fault::{Reaction, STREAM_ACTION, moving_rig, one_at_a_time};
+use flowrt_tests::servo::{Observer, Producer};
 
 /// Every way the test producer spoils a chunk, with the reason it must be rejected for.
 const SPOILS: [(&str, Reason); 11] = [
@@ -33,9 +31,9 @@ const SPOILS: [(&str, Reason); 11] = [
 ];
 
 /// A chunk observed now, spoilt by `SPOILS[which]`.
-fn spoilt(producer: &mut Producer, rig: &Rig, which: usize) -> ActionChunk {
+fn spoilt(producer: &mut Producer, rig: &Observer, which: usize) -> ActionChunk {
     let dt_ns = rig.config.cadence.action_dt_ns();
-    let mut c = producer.chunk(rig.newest().host_ns, dt_ns, ACTION);
+    let mut c = producer.chunk(rig.newest().host_ns, dt_ns, STREAM_ACTION);
     match which {
         0 => c.actions[3][0] = f64::NAN,
         1 => c.actions[5][4] = f64::INFINITY,
@@ -57,7 +55,7 @@ fn spoilt(producer: &mut Producer, rig: &Rig, which: usize) -> ActionChunk {
 }
 
 /// The servo's verdict on each chunk id it saw: accepted, or rejected with a reason.
-fn verdicts(rig: &Rig) -> HashMap<u64, Option<Reason>> {
+fn verdicts(rig: &Observer) -> HashMap<u64, Option<Reason>> {
     let mut v = HashMap::new();
     for e in &rig.events {
         let reason = Reason::try_from(e.reason).ok();
@@ -87,9 +85,8 @@ fn sent_at(producer: &Producer) -> HashMap<u64, u64> {
 /// starvation, velocity continuous. Measures: chunk published -> `Rejected` (the slowest).
 #[test]
 fn every_kind_of_bad_chunk_is_rejected_with_its_reason_while_the_arm_moves_on() {
-    let mut rig = Rig::start("bad_chunks", "", &[]);
-    let mut producer = Producer::new(Duration::from_millis(60), ACTION);
-    rig.run_for(Duration::from_secs(1), Some(&mut producer));
+    let _one = one_at_a_time();
+    let (mut rig, mut producer, _watch) = moving_rig("bad_chunks", &[]);
     let mut expected = Vec::new();
     for (which, &(what, reason)) in SPOILS.iter().enumerate() {
         let c = spoilt(&mut producer, &rig, which);
@@ -138,9 +135,8 @@ fn every_kind_of_bad_chunk_is_rejected_with_its_reason_while_the_arm_moves_on() 
 /// slowest chunk published -> verdict during the flood.
 #[test]
 fn a_flood_of_bad_chunks_neither_starves_the_servo_nor_stops_the_arm() {
-    let mut rig = Rig::start("flood", "", &[]);
-    let mut producer = Producer::new(Duration::from_millis(60), ACTION);
-    rig.run_for(Duration::from_secs(1), Some(&mut producer));
+    let _one = one_at_a_time();
+    let (mut rig, mut producer, _watch) = moving_rig("flood", &[]);
     let flood_from = now_ns();
     let ticks_before = rig.newest().seq;
     let (start, mut bad) = (Instant::now(), HashMap::new());

@@ -11,10 +11,10 @@ use std::time::Duration;
 use flowrt_runtime::msg::{EventKind, Reason};
 use flowrt_runtime::rtde::dashboard::Dashboard;
 use flowrt_runtime::time::now_ns;
-use flowrt_tests::fault::{ArmWatch, Reaction, first_after, moving_after};
-use flowrt_tests::servo::{Producer, Rig};
-
-const ACTION: [f64; 7] = [0.002, -0.001, 0.0, 0.0, 0.0, 0.0, 0.04];
+use flowrt_tests::fault::{
+    Reaction, STREAM_ACTION, assert_held_after, faulted, first_after, moving_rig, one_at_a_time,
+    resumes_after,
+};
 
 /// Fault: `estop` on the controller mid-motion (the arm is powered off), later released.
 /// Expected: `Fault(EmergencyStop)` and the arm at rest; chunks refused with `EmergencyStop`;
@@ -23,31 +23,23 @@ const ACTION: [f64; 7] = [0.002, -0.001, 0.0, 0.0, 0.0, 0.0, 0.04];
 /// again only on a chunk newer than the refused one. Measures: e-stop -> `Fault` and -> at rest.
 #[test]
 fn an_emergency_stop_holds_the_arm_until_released_powered_on_and_a_fresh_chunk_arrives() {
-    let mut rig = Rig::start("estop", "", &[]);
-    let watch = ArmWatch::start(rig.sim.control);
-    let mut producer = Producer::new(Duration::from_millis(60), ACTION);
-    rig.run_for(Duration::from_millis(1500), Some(&mut producer));
-    assert!(moving_after(&rig, 0), "no motion before the e-stop");
-
+    let _one = one_at_a_time();
+    let (mut rig, mut producer, watch) = moving_rig("estop", &[]);
     let t0 = now_ns();
     assert_eq!(rig.sim.control("estop"), "ok");
-    rig.until(
-        Duration::from_secs(5),
-        "the e-stop fault",
-        Some(&mut producer),
-        |r| r.has(EventKind::Fault),
-    );
-    let fault_at = first_after(&rig, 0, EventKind::Fault).expect("the event");
-    assert_eq!(rig.events[fault_at].reason, Reason::EmergencyStop.code());
-    let rest_ns = watch.at_rest_after(t0, Duration::from_secs(5));
-    Reaction::new("controller emergency stop", "fault_robot_stop::an_emergency_stop_holds_the_arm_until_released_powered_on_and_a_fresh_chunk_arrives")
-        .expected("Fault(EmergencyStop) in the tick that reads it; arm at rest (controller-side stop)")
-        .measured(t0, rig.events[fault_at].t_ns.max(rest_ns))
-        .append();
+    let (fault_at, rest_ns) = faulted(&mut rig, &mut producer, &watch, t0, Reason::EmergencyStop);
+    let fault_ns = rig.events[fault_at].t_ns;
+    Reaction::new(
+        "controller emergency stop",
+        "fault_robot_stop::an_emergency_stop_holds_the_arm_until_released_powered_on_and_a_fresh_chunk_arrives",
+    )
+    .expected("Fault(EmergencyStop) in the tick that reads it; arm at rest (controller-side stop)")
+    .measured(t0, fault_ns.max(rest_ns))
+    .append();
 
-    // Stopped: an offered chunk is refused with the stop's reason and nothing is commanded.
+    // Stopped: an offered chunk is refused with the stop's reason.
     let dt_ns = rig.config.cadence.action_dt_ns();
-    let c = producer.chunk(rig.newest().host_ns, dt_ns, ACTION);
+    let c = producer.chunk(rig.newest().host_ns, dt_ns, STREAM_ACTION);
     let refused_id = c.chunk_id;
     producer.publish(&rig, c);
     rig.run_for(Duration::from_millis(400), Some(&mut producer));
@@ -73,49 +65,15 @@ fn an_emergency_stop_holds_the_arm_until_released_powered_on_and_a_fresh_chunk_a
     );
     rig.run_for(Duration::from_millis(500), Some(&mut producer));
     assert!(
-        !rig.has(EventKind::FaultCleared),
+        first_after(&rig, fault_ns, EventKind::FaultCleared).is_none(),
         "the fault cleared while powered off"
     );
-    let held_from = rig.events[fault_at].t_ns;
-    assert!(
-        rig.states
-            .iter()
-            .filter(|p| p.publish_ns > held_from)
-            .all(|p| p.state.action_index == u32::MAX),
-        "the servo commanded motion during or after the e-stop before power-on"
-    );
+    assert_held_after(&rig, fault_ns, "during or after the e-stop before power-on");
 
     let mut dash = Dashboard::connect(rig.sim.dashboard, Duration::from_secs(2)).unwrap();
     dash.power_on().expect("power on after the release");
     dash.brake_release().expect("brake release");
-    rig.until(
-        Duration::from_secs(15),
-        "the fault clearing (program restarted)",
-        Some(&mut producer),
-        |r| r.has(EventKind::FaultCleared),
-    );
-    let cleared_at =
-        first_after(&rig, rig.events[fault_at].t_ns, EventKind::FaultCleared).expect("the event");
-    rig.until(
-        Duration::from_secs(5),
-        "resumed",
-        Some(&mut producer),
-        |r| r.has(EventKind::Resumed),
-    );
-    let resumed_at =
-        first_after(&rig, rig.events[cleared_at].t_ns - 1, EventKind::Resumed).expect("the event");
-    let accepted =
-        first_after(&rig, rig.events[cleared_at].t_ns - 1, EventKind::Accepted).expect("the event");
-    assert!(accepted <= resumed_at);
-    assert!(
-        rig.events[accepted].chunk_id > refused_id,
-        "a chunk from before the release ran"
-    );
-    rig.run_for(Duration::from_millis(500), Some(&mut producer));
-    assert!(
-        moving_after(&rig, rig.events[resumed_at].t_ns),
-        "no motion after resuming"
-    );
+    resumes_after(&mut rig, &mut producer, fault_ns, refused_id);
     assert!(rig.stop().success());
 }
 
@@ -124,37 +82,20 @@ fn an_emergency_stop_holds_the_arm_until_released_powered_on_and_a_fresh_chunk_a
 /// `Fault` and -> at rest.
 #[test]
 fn a_protective_stop_stops_the_arm_and_is_reported() {
-    let mut rig = Rig::start("pstop_reaction", "", &[]);
-    let watch = ArmWatch::start(rig.sim.control);
-    let mut producer = Producer::new(Duration::from_millis(60), ACTION);
-    rig.run_for(Duration::from_millis(1500), Some(&mut producer));
-    assert!(moving_after(&rig, 0), "no motion before the stop");
+    let _one = one_at_a_time();
+    let (mut rig, mut producer, watch) = moving_rig("pstop_reaction", &[]);
     let t0 = now_ns();
     assert_eq!(rig.sim.control("protective-stop"), "ok");
-    rig.until(
-        Duration::from_secs(5),
-        "the fault",
-        Some(&mut producer),
-        |r| r.has(EventKind::Fault),
-    );
-    let fault_at = first_after(&rig, 0, EventKind::Fault).expect("the event");
-    assert_eq!(rig.events[fault_at].reason, Reason::ProtectiveStop.code());
-    let rest_ns = watch.at_rest_after(t0, Duration::from_secs(5));
+    let (fault_at, rest_ns) = faulted(&mut rig, &mut producer, &watch, t0, Reason::ProtectiveStop);
+    let fault_ns = rig.events[fault_at].t_ns;
     rig.run_for(Duration::from_millis(300), Some(&mut producer));
-    let t = rig.events[fault_at].t_ns;
-    assert!(
-        rig.states
-            .iter()
-            .filter(|p| p.publish_ns > t)
-            .all(|p| p.state.action_index == u32::MAX),
-        "the servo commanded motion while protective stopped"
-    );
+    assert_held_after(&rig, fault_ns, "while protective stopped");
     Reaction::new(
         "controller protective stop",
         "fault_robot_stop::a_protective_stop_stops_the_arm_and_is_reported",
     )
     .expected("Fault(ProtectiveStop) in the tick that reads it; arm at rest (controller-side stop)")
-    .measured(t0, t.max(rest_ns))
+    .measured(t0, fault_ns.max(rest_ns))
     .append();
     assert!(rig.stop().success());
 }
