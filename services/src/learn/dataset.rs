@@ -362,7 +362,13 @@ pub fn load_episode(meta: EpisodeMeta, options: &LoadOptions) -> Result<Episode,
     let path = meta.path.clone();
     let labels_of_task = task_labels(meta.world_task()?);
     let rec = Recording::open(&path)?;
-    let raw = read_raw(&rec)?;
+    let mut raw = read_raw(&rec)?;
+    let external = ExternalMasks::find(&path);
+    if external.is_none() {
+        // A label image the recorder lost (its queue overran) takes its agent frame out.
+        let labels = &raw.labels;
+        raw.agent.retain(|f| labels.contains_key(&f.0));
+    }
     if raw.agent.is_empty() {
         return Err(DatasetError::NoFrames { path });
     }
@@ -373,7 +379,6 @@ pub fn load_episode(meta: EpisodeMeta, options: &LoadOptions) -> Result<Episode,
     let span = offset.and_then(|o| motion_span(&raw.states, o));
     let picked = step_frames(&raw.agent, dt_ns, span);
 
-    let external = ExternalMasks::find(&path);
     let (mut agent_pre, mut hand_pre) = (None, None);
     let mut steps: Vec<Step> = Vec::with_capacity(picked.len());
     for &i in &picked {
