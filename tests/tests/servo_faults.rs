@@ -27,12 +27,12 @@ fn first_after(rig: &Rig, from: usize, kind: EventKind) -> usize {
         .unwrap_or_else(|| panic!("no {kind:?} after event {from}: {:?}", rig.kinds()))
 }
 
-/// States published after the event at index `at` (by publish time).
+/// Whether a tick after the event at index `at` tracked a waypoint.
 fn moving_after(rig: &Rig, at: usize) -> bool {
     let t = rig.events[at].t_ns;
     rig.states
         .iter()
-        .any(|p| p.publish_ns > t && p.state.action_index != u32::MAX)
+        .any(|p| p.tick_ns > t && p.state.action_index != u32::MAX)
 }
 
 #[test]
@@ -66,7 +66,7 @@ fn a_protective_stop_holds_motion_until_unlocked_and_a_fresh_chunk_arrives() {
     assert!(
         rig.states
             .iter()
-            .filter(|p| p.publish_ns > held_from)
+            .filter(|p| p.tick_ns > held_from)
             .all(|p| p.state.action_index == u32::MAX && p.state.target_pose == p.state.tcp_pose),
         "the servo commanded motion while protective stopped"
     );
@@ -159,7 +159,7 @@ fn a_closed_link_is_reconnected_with_backoff_and_motion_resumes_on_fresh_state()
     assert!(moving_after(&rig, resumed_at));
     // Fresh state: the states after the clearing come from the new session.
     let t = rig.events[cleared_at].t_ns;
-    let first = rig.states.iter().find(|p| p.publish_ns >= t).unwrap();
+    let first = rig.states.iter().find(|p| p.tick_ns >= t).unwrap();
     assert!(
         first.state.host_ns > rig.events[fault_at].t_ns,
         "state from before the fault"
