@@ -30,17 +30,19 @@ fn state_lag_ms(rig: &Rig, from_ns: u64, to_ns: u64) -> f64 {
     lags.iter().sum::<f64>() / lags.len() as f64
 }
 
-/// The link fault was reported, the arm came to rest on the controller, nothing moved or
-/// cleared for a while, and after `heal` motion resumed on fresh state and a fresh chunk;
-/// returns the index of the `Fault` event and the start of the rest.
+/// After `inject`: the link fault was reported, the arm came to rest on the controller, nothing
+/// moved or cleared for a while, and after `heal` motion resumed on fresh state and a fresh
+/// chunk; appends `reaction` (inject -> `Fault` and at rest) and stops the servo.
 fn stops_then_resumes(
-    rig: &mut Rig,
-    producer: &mut Producer,
-    watch: &ArmWatch,
-    t0: u64,
+    (mut rig, mut producer, watch): (Rig, Producer, ArmWatch),
+    inject: impl FnOnce(&Rig),
     heal: impl FnOnce(&Rig),
-) -> (usize, u64) {
-    let (fault_at, rest_ns) = faulted(rig, producer, watch, t0, Reason::LinkLost);
+    reaction: Reaction,
+) {
+    let (rig, producer) = (&mut rig, &mut producer);
+    let t0 = now_ns();
+    inject(rig);
+    let (fault_at, rest_ns) = faulted(rig, producer, &watch, t0, Reason::LinkLost);
     let fault_ns = rig.events[fault_at].t_ns;
     rig.run_for(Duration::from_millis(600), Some(producer));
     assert!(
@@ -72,7 +74,8 @@ fn stops_then_resumes(
             .all(|p| p.state.host_ns > fault_ns),
         "a state from before the fault was acted on after it"
     );
-    (fault_at, rest_ns)
+    reaction.measured(t0, fault_ns.max(rest_ns)).append();
+    assert!(rig.stop().success());
 }
 
 /// Fault: every RTDE package from the controller delayed by 30 ms plus up to 20 ms of jitter.
@@ -134,19 +137,16 @@ fn dropped_packages_ride_through_below_the_watchdog_and_stop_the_arm_above_it() 
         "80 ms of lost packages did not ride through: {:?}",
         rig.kinds()
     );
-    let t0 = now_ns();
-    assert_eq!(rig.sim.control("drop 1000000"), "ok");
-    let (fault_at, rest_ns) = stops_then_resumes(&mut rig, &mut producer, &watch, t0, |r| {
-        assert_eq!(r.sim.control("drop 0"), "ok");
-    });
-    Reaction::new(
-        "RTDE packages dropped (all, until healed)",
-        "fault_link::dropped_packages_ride_through_below_the_watchdog_and_stop_the_arm_above_it",
-    )
-    .expected("Fault(LinkLost) after servo.watchdog_ms (200 ms) of silence; arm stopped by the program watchdog")
-    .measured(t0, rig.events[fault_at].t_ns.max(rest_ns))
-    .append();
-    assert!(rig.stop().success());
+    stops_then_resumes(
+        (rig, producer, watch),
+        |r| assert_eq!(r.sim.control("drop 1000000"), "ok"),
+        |r| assert_eq!(r.sim.control("drop 0"), "ok"),
+        Reaction::new(
+            "RTDE packages dropped (all, until healed)",
+            "fault_link::dropped_packages_ride_through_below_the_watchdog_and_stop_the_arm_above_it",
+        )
+        .expected("Fault(LinkLost) after servo.watchdog_ms (200 ms) of silence; arm stopped by the program watchdog"),
+    );
 }
 
 /// Fault: the controller's output stream freezes (the connection stays open, nothing arrives).
@@ -156,20 +156,16 @@ fn dropped_packages_ride_through_below_the_watchdog_and_stop_the_arm_above_it() 
 #[test]
 fn a_frozen_stream_stops_the_arm_and_motion_resumes_after_the_thaw() {
     let _one = one_at_a_time();
-    let (mut rig, mut producer, watch) = moving_rig("link_freeze", &[]);
-    let t0 = now_ns();
-    assert_eq!(rig.sim.control("freeze on"), "ok");
-    let (fault_at, rest_ns) = stops_then_resumes(&mut rig, &mut producer, &watch, t0, |r| {
-        assert_eq!(r.sim.control("freeze off"), "ok");
-    });
-    Reaction::new(
-        "RTDE stream frozen",
-        "fault_link::a_frozen_stream_stops_the_arm_and_motion_resumes_after_the_thaw",
-    )
-    .expected("Fault(LinkLost) after servo.watchdog_ms (200 ms) of silence; arm stopped by the program watchdog")
-    .measured(t0, rig.events[fault_at].t_ns.max(rest_ns))
-    .append();
-    assert!(rig.stop().success());
+    stops_then_resumes(
+        moving_rig("link_freeze", &[]),
+        |r| assert_eq!(r.sim.control("freeze on"), "ok"),
+        |r| assert_eq!(r.sim.control("freeze off"), "ok"),
+        Reaction::new(
+            "RTDE stream frozen",
+            "fault_link::a_frozen_stream_stops_the_arm_and_motion_resumes_after_the_thaw",
+        )
+        .expected("Fault(LinkLost) after servo.watchdog_ms (200 ms) of silence; arm stopped by the program watchdog"),
+    );
 }
 
 /// Fault: the controller closes the RTDE connection and refuses new ones for a while.
@@ -179,20 +175,20 @@ fn a_frozen_stream_stops_the_arm_and_motion_resumes_after_the_thaw() {
 #[test]
 fn a_closed_and_refused_link_stops_the_arm_on_the_controller() {
     let _one = one_at_a_time();
-    let (mut rig, mut producer, watch) = moving_rig("link_close", &[]);
-    assert_eq!(rig.sim.control("refuse on"), "ok");
-    let t0 = now_ns();
-    assert_eq!(rig.sim.control("close"), "ok");
-    let (fault_at, rest_ns) = stops_then_resumes(&mut rig, &mut producer, &watch, t0, |r| {
-        assert!(r.sim.counter("refused") >= 1, "the servo never retried");
-        assert_eq!(r.sim.control("refuse off"), "ok");
-    });
-    Reaction::new(
-        "RTDE connection closed, reconnection refused",
-        "fault_link::a_closed_and_refused_link_stops_the_arm_on_the_controller",
-    )
-    .expected("Fault(LinkLost) at once; arm stopped by the program watchdog (200 ms); reconnect with backoff")
-    .measured(t0, rig.events[fault_at].t_ns.max(rest_ns))
-    .append();
-    assert!(rig.stop().success());
+    stops_then_resumes(
+        moving_rig("link_close", &[]),
+        |r| {
+            assert_eq!(r.sim.control("refuse on"), "ok");
+            assert_eq!(r.sim.control("close"), "ok");
+        },
+        |r| {
+            assert!(r.sim.counter("refused") >= 1, "the servo never retried");
+            assert_eq!(r.sim.control("refuse off"), "ok");
+        },
+        Reaction::new(
+            "RTDE connection closed, reconnection refused",
+            "fault_link::a_closed_and_refused_link_stops_the_arm_on_the_controller",
+        )
+        .expected("Fault(LinkLost) at once; arm stopped by the program watchdog (200 ms); reconnect with backoff"),
+    );
 }
