@@ -26,10 +26,7 @@ fn embedded_default_is_valid_and_simulated() {
     );
     assert_eq!(cfg.cadence.mode, Mode::Pipelined);
     assert!(!cfg.rt.servo.required);
-    // The shipped task-1 weights, found relative to config/ whatever the working directory.
-    for w in [&cfg.predictor.model.weights, &cfg.policy.model.weights] {
-        assert!(std::path::Path::new(w).is_file(), "{w}");
-    }
+    assert!(cfg.predictor.model.random_weights());
 }
 
 #[test]
