@@ -177,6 +177,9 @@ pub fn read_meta(path: &Path) -> Result<EpisodeMeta, DatasetError> {
     EpisodeMeta::from_summary(path, &info.summary)
 }
 
+/// RTDE `robot_mode` of a running arm.
+const ROBOT_MODE_RUNNING: i32 = 7;
+
 /// An image message: its capture time (Unix ns) and the undecoded protobuf.
 type Image = (u64, Vec<u8>);
 
@@ -201,7 +204,12 @@ fn read_raw(rec: &Recording) -> Result<Raw, ReadError> {
                 raw.labels.insert(t, m.data.into());
             }
             topic if topic == Channel::RobotState.topic() => {
-                if let Ok(s) = serde_json::from_slice::<json::RobotState>(&m.data) {
+                // A state of a controller that is not running (a lost link, start-up) holds no
+                // pose the arm had.
+                if let Ok(s) = serde_json::from_slice::<json::RobotState>(&m.data)
+                    && s.robot_mode == ROBOT_MODE_RUNNING
+                    && s.tcp_pose.iter().any(|v| *v != 0.0)
+                {
                     raw.states.push((t, s));
                 }
             }
