@@ -82,34 +82,45 @@ impl SyntheticWorld {
     /// The world's ground truth now, for `sim/world`; `capture_ns` is the agent frame rendered
     /// from it.
     pub fn state(&self, capture_ns: u64) -> WorldState {
-        let mut state = WorldState {
-            task: u32::from(self.world.task().number()),
-            success: u32::from(self.world.success()),
-            distance_to_goal_m: f64::from(self.world.distance_to_goal_m()),
+        world_state(
+            &self.world,
             capture_ns,
-            ..WorldState::default()
-        };
-        (state.robot_seq, state.robot_host_ns) = self.drive.last().unwrap_or_default();
-        for (slot, o) in state
-            .objects
-            .iter_mut()
-            .zip(self.world.objects().iter().take(MAX_WORLD_OBJECTS))
-        {
-            *slot = WorldObject {
-                label: u32::from(o.kind.label()),
-                on_table: u32::from(o.on_table),
-                x_m: f64::from(o.x_m),
-                y_m: f64::from(o.y_m),
-                yaw_rad: f64::from(o.yaw_rad),
-                base_z_m: f64::from(o.base_z_m),
-            };
-            state.len += 1;
-        }
-        state
+            self.drive.last().unwrap_or_default(),
+        )
     }
 
     /// Renders the agent view's object labels into `labels` (one byte per pixel).
     pub fn render_labels(&mut self, labels: &mut [u8]) -> Result<(), CameraError> {
         Ok(self.world.render_agent_labels(labels)?)
     }
+}
+
+/// `world`'s ground truth as `sim/world` carries it; `robot` is the (seq, host_ns) of the robot
+/// state that last stepped it.
+pub fn world_state(world: &World, capture_ns: u64, robot: (u64, u64)) -> WorldState {
+    let mut state = WorldState {
+        task: u32::from(world.task().number()),
+        success: u32::from(world.success()),
+        distance_to_goal_m: f64::from(world.distance_to_goal_m()),
+        capture_ns,
+        robot_seq: robot.0,
+        robot_host_ns: robot.1,
+        ..WorldState::default()
+    };
+    for (slot, o) in state
+        .objects
+        .iter_mut()
+        .zip(world.objects().iter().take(MAX_WORLD_OBJECTS))
+    {
+        *slot = WorldObject {
+            label: u32::from(o.kind.label()),
+            on_table: u32::from(o.on_table),
+            x_m: f64::from(o.x_m),
+            y_m: f64::from(o.y_m),
+            yaw_rad: f64::from(o.yaw_rad),
+            base_z_m: f64::from(o.base_z_m),
+        };
+        state.len += 1;
+    }
+    state
 }
