@@ -303,14 +303,21 @@ impl Observer {
         let v = velocities(&self.states, dt_s);
         assert!(v.len() > 1000, "too few consecutive ticks: {}", v.len());
         let norm = |x: [f64; 3]| distance(x, [0.0; 3]);
-        let (mut max_v, mut max_dv) = (0.0f64, 0.0f64);
+        let (mut max_v, mut max_dv, mut at_seq) = (0.0f64, 0.0f64, 0);
         for w in v.windows(2).filter(|w| w[1].0 == w[0].0 + 1) {
-            max_v = max_v.max(norm(w[1].1));
+            if norm(w[1].1) > max_v {
+                (max_v, at_seq) = (norm(w[1].1), w[1].0);
+            }
             max_dv = max_dv.max(distance(w[1].1, w[0].1));
         }
         assert!(
             max_v <= s.max_lin_vel_m_s * LIMIT_MARGIN,
-            "velocity {max_v} m/s"
+            "velocity {max_v} m/s at tick {at_seq}: {:?}",
+            self.states
+                .iter()
+                .filter(|p| p.state.seq + 1 >= at_seq && p.state.seq <= at_seq)
+                .map(|p| (p.state.seq, p.state.target_pose, p.state.tcp_pose))
+                .collect::<Vec<_>>()
         );
         let dv_bound = s.max_lin_acc_m_s2 * dt_s * LIMIT_MARGIN;
         assert!(
