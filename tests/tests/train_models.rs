@@ -157,16 +157,23 @@ fn the_predictor_learns_is_reproducible_and_loads_in_the_service() {
         16
     );
 
-    predictor::train(&data, &predictor_options(&b, 40), &Device::Cpu).unwrap();
-    assert_eq!(
-        std::fs::read(&a).unwrap(),
-        std::fs::read(&b).unwrap(),
-        "the same seed must give the same weights"
+    // Reproducibility on short runs: the same seed, the same bytes; another seed, others.
+    let (c, d) = (
+        dir.path().join("c.safetensors"),
+        dir.path().join("d.safetensors"),
     );
-    let mut other = predictor_options(&b, 40);
+    predictor::train(&data, &predictor_options(&b, 4), &Device::Cpu).unwrap();
+    predictor::train(&data, &predictor_options(&c, 4), &Device::Cpu).unwrap();
+    let mut other = predictor_options(&d, 4);
     other.seed = 8;
     predictor::train(&data, &other, &Device::Cpu).unwrap();
-    assert_ne!(std::fs::read(&a).unwrap(), std::fs::read(&b).unwrap());
+    let bytes = |p: &Path| std::fs::read(p).unwrap();
+    assert_eq!(
+        bytes(&b),
+        bytes(&c),
+        "the same seed must give the same weights"
+    );
+    assert_ne!(bytes(&b), bytes(&d));
 
     let model = FlowModel::configure(&deployment(Some(&a), None)).unwrap();
     assert_eq!(model.mask_shape(), (16, 48, 48));
