@@ -127,6 +127,7 @@ fn main() -> ExitCode {
                 ExitCode::FAILURE
             }
         },
+        Command::Train { model } => train(&model),
         Command::Eval(args) => {
             init_logging();
             match flowrt_services::eval::main(args) {
@@ -137,7 +138,6 @@ fn main() -> ExitCode {
                 }
             }
         }
-        Command::Train { model } => train(&model),
         Command::Up { config, seconds } => {
             init_logging();
             match Config::load(config.as_deref())
