@@ -202,12 +202,12 @@ fn a_flood_of_bad_chunks_neither_starves_the_servo_nor_stops_the_arm() {
     .expected("bad chunks rejected with their reasons, valid ones executed, no fault, no starvation; reaction = slowest verdict")
     .measured(0, latency_ns)
     .append();
-    // The servo reads one chunk per tick from a queue of topic::ACTIONS.buffer (16): a flood
-    // faster than the tick rate overwrites the oldest, valid ones among them.
+    // The servo gives every queued chunk a verdict each tick; only a stall longer than its
+    // queue (topic::ACTIONS.buffer chunks) could overwrite a valid one.
     assert_eq!(
         valid_lost,
         0,
-        "the flood cost {valid_lost} of {} valid chunks (the servo takes one chunk per tick, its queue overwrote the rest)",
+        "the flood cost {valid_lost} of {} valid chunks (its queue overwrote them)",
         valid.len()
     );
     for id in &valid {

@@ -54,7 +54,7 @@ pub const WORLD_MASKS: Topic = topic("world/masks", 2, 4, 1, 4, true);
 /// Predicted object flow (`[u8]` + [`super::FlowHeader`]).
 pub const FLOW: Topic = topic("flow", 2, 4, 1, 4, true);
 /// Action chunks ([`super::ActionChunk`]).
-pub const ACTIONS: Topic = topic("actions", 4, 16, 0, 2, true);
+pub const ACTIONS: Topic = topic("actions", 4, 64, 0, 2, true);
 /// Robot state every servo tick ([`super::RobotState`]).
 pub const ROBOT_STATE: Topic = topic("robot/state", 2, 64, 1, 2, false);
 /// The servo's requests for the next chunk ([`super::InferRequest`]).

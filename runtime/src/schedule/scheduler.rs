@@ -138,7 +138,8 @@ impl Scheduler {
         self.history
             .push(state.host_ns, TcpPose::from_ur(state.tcp_pose));
         if let Some(chunk) = chunk {
-            self.offer(chunk, now_ns);
+            let verdict = self.offer(chunk, now_ns);
+            self.push(verdict);
         }
         self.advance(now_ns);
         self.maybe_request(now_ns);
@@ -151,14 +152,21 @@ impl Scheduler {
     }
 
     fn event(&mut self, kind: EventKind, reason: Reason, chunk_id: u64, now_ns: u64, value: f64) {
+        self.push(ServoEvent::new(kind, reason, chunk_id, now_ns, value));
+    }
+
+    fn push(&mut self, event: ServoEvent) {
         if let Some(slot) = self.out.events.get_mut(self.out.n_events) {
-            *slot = ServoEvent::new(kind, reason, chunk_id, now_ns, value);
+            *slot = event;
             self.out.n_events += 1;
         }
     }
 
-    /// Validates `chunk`; an accepted one becomes the pending successor (a newer one replaces it).
-    fn offer(&mut self, chunk: &ActionChunk, now_ns: u64) {
+    /// Validates `chunk` and returns its verdict (`Accepted` or `Rejected` with the reason); an
+    /// accepted one becomes the pending successor (a newer one replaces it). [`Scheduler::tick`]
+    /// offers the chunk it is given; the servo also offers every chunk queued behind that one, so
+    /// a flood of chunks cannot push a valid one out of the queue. Allocates nothing.
+    pub fn offer(&mut self, chunk: &ActionChunk, now_ns: u64) -> ServoEvent {
         let history = &self.history;
         match plan_chunk(
             chunk,
@@ -169,7 +177,7 @@ impl Scheduler {
             &mut self.scratch,
         ) {
             Err(Rejection { reason, value }) => {
-                self.event(EventKind::Rejected, reason, chunk.chunk_id, now_ns, value);
+                ServoEvent::new(EventKind::Rejected, reason, chunk.chunk_id, now_ns, value)
             }
             Ok(()) => {
                 self.last_chunk_id = Some(chunk.chunk_id);
@@ -179,13 +187,13 @@ impl Scheduler {
                     self.latency.add(now_ns.saturating_sub(o.sent_ns));
                 }
                 self.pending = Some(self.scratch.clone());
-                self.event(
+                ServoEvent::new(
                     EventKind::Accepted,
                     Reason::None,
                     chunk.chunk_id,
                     now_ns,
                     0.0,
-                );
+                )
             }
         }
     }

@@ -193,7 +193,14 @@ pub(super) fn run(
             tick.begin_stop();
             stopping_since = Some(tick.ticks());
         }
-        let chunk = ports.actions.receive().ok().flatten();
+        // Every queued chunk gets a verdict, the newest through the tick: in a flood, taking one
+        // per tick would let the queue overwrite valid chunks.
+        let mut chunk = ports.actions.receive().ok().flatten();
+        while let Some(next) = ports.actions.receive().ok().flatten() {
+            if let Some(older) = chunk.replace(next) {
+                tick.offer(&older, t.woke_ns);
+            }
+        }
         let out = tick.update(&TickInput {
             now_ns: t.woke_ns,
             sample: client.sample(),
@@ -205,7 +212,10 @@ pub(super) fn run(
         if link.up() {
             let _ = client.send(&out.command);
         }
-        ports.outbox.push(Outbound::State(out.state));
+        // Without a link there is no measured state to tell (a fresh connection holds zeros).
+        if link.up() {
+            ports.outbox.push(Outbound::State(out.state));
+        }
         if let Some(request) = out.infer_request {
             ports.outbox.push(Outbound::Request(request));
         }

@@ -6,7 +6,9 @@
 use flowrt_runtime::motion::{
     CartesianInterpolator, CartesianTarget, MotionError, MotionLimits, TcpPose,
 };
-use flowrt_runtime::msg::{ActionChunk, EventKind, InferRequest, Reason, RobotState, ServoEvent};
+use flowrt_runtime::msg::{
+    ActionChunk, EventKind, InferRequest, Reason, RobotState, ServoEvent, topic,
+};
 use flowrt_runtime::robot_program::{ServoCommand, ServoMode};
 use flowrt_runtime::rtde::RobotSample;
 use flowrt_runtime::schedule::{Command, MAX_EVENTS_PER_TICK, ScheduleConfig, Scheduler};
@@ -14,8 +16,9 @@ use rt_config::Config;
 
 use super::safety::{self, Envelope};
 
-/// Most events one tick raises: the scheduler's, plus a fault or its clearing.
-pub const MAX_TICK_EVENTS: usize = MAX_EVENTS_PER_TICK + 2;
+/// Most events one tick raises: the scheduler's, a fault or its clearing, and a verdict for each
+/// chunk queued behind the tick's own (a flood).
+pub const MAX_TICK_EVENTS: usize = MAX_EVENTS_PER_TICK + 2 + topic::ACTIONS.buffer;
 
 /// Commanded speeds below which the interpolator counts as stopped `[m/s]`, `[rad/s]`.
 const STOPPED_M_S: f64 = 1e-6;
@@ -94,6 +97,8 @@ pub struct ServoTick {
     commanded: Option<TcpPose>,
     gripper_target_m: f64,
     stopping: bool,
+    /// The events in `out` went out with the last update: the next event starts a new list.
+    events_sent: bool,
     out: TickOutput,
 }
 
@@ -120,6 +125,7 @@ impl ServoTick {
             commanded: Some(pose),
             gripper_target_m: gripper_m,
             stopping: false,
+            events_sent: true,
             out: TickOutput {
                 command,
                 state: RobotState::default(),
@@ -163,11 +169,35 @@ impl ServoTick {
         self.push_event(ServoEvent::new(kind, reason, chunk_id, now_ns, value));
     }
 
+    /// Validates a chunk that queued up behind the one the next `update` takes (more than one
+    /// arrived this period), so that a flood cannot push a valid chunk out of the queue; its
+    /// verdict is among the next update's events. Allocates nothing.
+    pub fn offer(&mut self, chunk: &ActionChunk, now_ns: u64) {
+        self.begin_events();
+        let verdict = match self.fault {
+            Some(reason) => {
+                ServoEvent::new(EventKind::Rejected, reason, chunk.chunk_id, now_ns, 0.0)
+            }
+            None if self.stopping => return,
+            None => self.sched.offer(chunk, now_ns),
+        };
+        self.push_event(verdict);
+    }
+
+    /// Forgets the previous tick's events before the first event of this one.
+    fn begin_events(&mut self) {
+        if self.events_sent {
+            self.out.n_events = 0;
+            self.events_sent = false;
+        }
+    }
+
     /// The `update` stage. Allocates nothing.
     pub fn update(&mut self, input: &TickInput<'_>) -> &TickOutput {
         self.ticks += 1;
         self.command.seq = self.command.seq.wrapping_add(1);
-        self.out.n_events = 0;
+        self.begin_events();
+        self.events_sent = true;
         self.out.infer_request = None;
         self.out.state = read_state(input.sample, input.sample_host_ns, self.ticks);
         let now_ns = input.now_ns;
@@ -208,7 +238,9 @@ impl ServoTick {
                     0.0,
                 ));
             }
-            self.hold_faulted(state.tcp_pose);
+            // Without a link the sample is stale or blank (a fresh connection's zeros): keep the
+            // last target rather than re-anchoring at it.
+            self.hold_faulted(input.link_up.then_some(state.tcp_pose));
         } else {
             self.run_motion(input, &state, now_ns);
         }
@@ -225,12 +257,16 @@ impl ServoTick {
         self.event(EventKind::Fault, reason, now_ns, 0.0);
     }
 
-    /// Commands nothing that moves; the interpolator rests at the measured pose for the restart.
-    fn hold_faulted(&mut self, measured_ur: [f64; 6]) {
-        let measured = TcpPose::from_ur(measured_ur);
-        if measured.position_m.is_finite() && measured.orientation.is_finite() {
-            self.interp.reset(measured);
-            self.command.target = measured_ur;
+    /// Commands nothing that moves; the interpolator rests at the measured pose (when there is
+    /// one) for the restart.
+    fn hold_faulted(&mut self, measured_ur: Option<[f64; 6]>) {
+        let measured = measured_ur.map(TcpPose::from_ur);
+        if let (Some(ur), Some(pose)) = (measured_ur, measured)
+            && pose.position_m.is_finite()
+            && pose.orientation.is_finite()
+        {
+            self.interp.reset(pose);
+            self.command.target = ur;
         }
         self.command.mode = ServoMode::Stop;
         self.commanded = None;
@@ -270,7 +306,7 @@ impl ServoTick {
         if tracking && let Some(value) = self.envelope.outside_workspace(step.pose.position_m) {
             self.enter_fault(Reason::OutsideWorkspace, now_ns);
             self.out.events[self.out.n_events - 1].value = value;
-            self.hold_faulted(state.tcp_pose);
+            self.hold_faulted(Some(state.tcp_pose));
             return;
         }
         self.out.stopped = step.twist.linear_m_s.length() < STOPPED_M_S
@@ -396,5 +432,36 @@ mod tests {
         assert!(translation < 1e-4, "missed a waypoint by {translation} m");
         let rotation = worst_miss_after_the_first_chunk([0.0, 0.0, 0.0, 0.0, 0.0, 0.02, 0.04]);
         assert!(rotation < 1e-4, "missed a waypoint by {rotation} rad");
+    }
+
+    #[test]
+    fn a_lost_link_keeps_the_last_target_instead_of_a_blank_sample() {
+        let cfg = Config::embedded();
+        let mut tick = ServoTick::new(&cfg, TcpPose::from_ur(HOME), 0.0).unwrap();
+        let live = RobotSample {
+            actual_tcp_pose: HOME,
+            robot_mode: 7,
+            safety_mode: 1,
+            runtime_state: 2,
+            safety_status_bits: 1,
+            ..RobotSample::default()
+        };
+        let input = |sample, link_up, now_ns| TickInput {
+            now_ns,
+            sample,
+            sample_host_ns: now_ns,
+            link_up,
+            chunk: None,
+        };
+        tick.update(&input(&live, true, PERIOD_NS));
+        // A reconnected client holds a blank sample until its first package.
+        let blank = RobotSample::default();
+        let out = tick.update(&input(&blank, false, 2 * PERIOD_NS)).clone();
+        assert_eq!(tick.fault(), Some(Reason::LinkLost));
+        assert_eq!(out.command.mode, ServoMode::Stop);
+        assert_eq!(
+            out.state.target_pose, HOME,
+            "the target jumped to the blank sample"
+        );
     }
 }
