@@ -212,10 +212,7 @@ pub(super) fn run(
         if link.up() {
             let _ = client.send(&out.command);
         }
-        // Without a link there is no measured state to tell (a fresh connection holds zeros).
-        if link.up() {
-            ports.outbox.push(Outbound::State(out.state));
-        }
+        ports.outbox.push(Outbound::State(out.state));
         if let Some(request) = out.infer_request {
             ports.outbox.push(Outbound::Request(request));
         }
