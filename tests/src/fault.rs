@@ -269,11 +269,14 @@ impl Up {
     }
 }
 
-/// The pid of a `... (pid N)` or `... pid N)` line of `flowrt up`.
+/// The pid of a `... (pid N)` or `... pid N)` line of `flowrt up`: the digits after the last
+/// `pid ` (a child's log line may be interleaved right behind them, as the children share the
+/// stream).
 fn pid_in(line: &str) -> i32 {
     line.rsplit("pid ")
         .next()
-        .and_then(|p| p.trim_end_matches(')').parse().ok())
+        .map(|p| p.split(|c: char| !c.is_ascii_digit()).next().unwrap_or(""))
+        .and_then(|digits| digits.parse().ok())
         .unwrap_or_else(|| panic!("no pid in {line:?}"))
 }
 
