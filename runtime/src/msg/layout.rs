@@ -151,10 +151,7 @@ pub fn types() -> Vec<TypeLayout> {
             ServoEvent,
             [contract, kind, reason, _pad, seq, t_ns, chunk_id, value]
         ),
-        layout!(
-            WorldObject,
-            [label, on_table, x_m, y_m, yaw_rad, base_z_m]
-        ),
+        layout!(WorldObject, [label, on_table, x_m, y_m, yaw_rad, base_z_m]),
         layout!(
             WorldState,
             [
