@@ -368,7 +368,6 @@ pub fn train(
         opts.batch
     ));
     let started = Instant::now();
-    let mut losses = Vec::with_capacity(opts.steps);
     for step in 0..opts.steps {
         let at = batches.next(opts.batch, &mut rng);
         let (obs, actions) = data.batch(&at)?;
@@ -380,19 +379,9 @@ pub fn train(
             .map_err(what(&format!("policy step {step}")))?;
         ema.update().map_err(what("EMA"))?;
         let value = f64::from(loss.to_scalar::<f32>().map_err(what("loss"))?);
-        if !value.is_finite() {
-            return Err(TrainError::Data(format!(
-                "the policy's loss became {value} at step {step}: lower --lr"
-            )));
-        }
-        losses.push(value);
-        progress.step(step, value, lr);
-        if opts.checkpoint_every > 0 && (step + 1) % opts.checkpoint_every == 0 {
-            let t = saved_tensors(&vars, &ema, opts, device)?;
-            weights::save(
-                &t,
-                sibling(&opts.out, &format!(".step{}.safetensors", step + 1)),
-            )?;
+        progress.step(step, value, lr)?;
+        if let Some(path) = progress.checkpoint(step, opts.checkpoint_every, &opts.out) {
+            weights::save(&saved_tensors(&vars, &ema, opts, device)?, path)?;
         }
     }
     progress.finish();
@@ -412,7 +401,7 @@ pub fn train(
             (opts.seed, opts.batch),
             (train_eps.len(), n_train),
             seconds,
-            &losses,
+            progress.losses(),
         ),
         flow: opts.flow,
         action_min: a_lo.to_vec(),

@@ -191,7 +191,6 @@ pub fn train(episodes: &[Episode], opts: &Options, device: &Device) -> Result<Re
         opts.batch
     ));
     let started = Instant::now();
-    let mut losses = Vec::with_capacity(opts.steps);
     for step in 0..opts.steps {
         let at = batches.next(opts.batch, &mut rng);
         let b = data.batch(&at, opts.augment.as_ref(), &mut rng)?;
@@ -200,18 +199,9 @@ pub fn train(episodes: &[Episode], opts: &Options, device: &Device) -> Result<Re
         let loss = flow_loss(&logits, &b.target, ALPHA).map_err(what())?.total;
         let lr = trainer.step(&loss).map_err(what())?;
         let value = f64::from(loss.to_scalar::<f32>().map_err(what())?);
-        if !value.is_finite() {
-            return Err(TrainError::Data(format!(
-                "the predictor's loss became {value} at step {step}: lower --lr"
-            )));
-        }
-        losses.push(value);
-        progress.step(step, value, lr);
-        if opts.checkpoint_every > 0 && (step + 1) % opts.checkpoint_every == 0 {
-            vars.save(sibling(
-                &opts.out,
-                &format!(".step{}.safetensors", step + 1),
-            ))?;
+        progress.step(step, value, lr)?;
+        if let Some(path) = progress.checkpoint(step, opts.checkpoint_every, &opts.out) {
+            vars.save(path)?;
         }
     }
     progress.finish();
@@ -228,7 +218,7 @@ pub fn train(episodes: &[Episode], opts: &Options, device: &Device) -> Result<Re
             (opts.seed, opts.batch),
             (train_eps.len(), n_train),
             seconds,
-            &losses,
+            progress.losses(),
         ),
         held_out,
     };

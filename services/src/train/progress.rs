@@ -2,6 +2,7 @@
 //! plain line every few percent otherwise (a log file under nohup gets the same numbers).
 
 use std::io::IsTerminal;
+use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 use indicatif::{ProgressBar, ProgressStyle};
@@ -13,6 +14,7 @@ pub struct Progress {
     smoothed: Option<f64>,
     started: Instant,
     log_every: Option<usize>,
+    losses: Vec<f64>,
 }
 
 impl Progress {
@@ -37,11 +39,19 @@ impl Progress {
             smoothed: None,
             started: Instant::now(),
             log_every: (!terminal).then(|| (total / 50).max(1)),
+            losses: Vec::with_capacity(total),
         }
     }
 
-    /// Step `step` (0-based) finished with `loss`.
-    pub fn step(&mut self, step: usize, loss: f64, lr: f64) {
+    /// Step `step` (0-based) finished with `loss`; a non-finite loss ends the training.
+    pub fn step(&mut self, step: usize, loss: f64, lr: f64) -> Result<(), super::TrainError> {
+        if !loss.is_finite() {
+            return Err(super::TrainError::Data(format!(
+                "the {}'s loss became {loss} at step {step}: lower --lr",
+                self.what
+            )));
+        }
+        self.losses.push(loss);
         let s = self.smoothed.map_or(loss, |s| 0.95 * s + 0.05 * loss);
         self.smoothed = Some(s);
         self.bar.set_message(format!("{s:.4}"));
@@ -60,6 +70,18 @@ impl Progress {
                 elapsed / done as f64
             );
         }
+        Ok(())
+    }
+
+    /// Where step `step`'s checkpoint goes when one is due every `every` steps (0: never).
+    pub fn checkpoint(&self, step: usize, every: usize, out: &Path) -> Option<PathBuf> {
+        (every > 0 && (step + 1) % every == 0)
+            .then(|| super::sibling(out, &format!(".step{}.safetensors", step + 1)))
+    }
+
+    /// Every step's loss so far.
+    pub fn losses(&self) -> &[f64] {
+        &self.losses
     }
 
     /// Prints a line without breaking the bar.
