@@ -286,7 +286,9 @@ pub fn control(addr: SocketAddr, command: &str) -> String {
     stream
         .set_read_timeout(Some(Duration::from_secs(5)))
         .expect("setting a timeout");
-    writeln!(stream, "{command}").expect("sending a control command");
+    stream
+        .write_all(format!("{command}\n").as_bytes())
+        .expect("sending a control command");
     let mut answer = String::new();
     BufReader::new(stream)
         .read_line(&mut answer)
@@ -331,13 +333,11 @@ pub fn nodes(namespace: &str) -> Nodes {
 pub fn rest_start(samples: &[(u64, f64, f64)], t0_ns: u64) -> Option<u64> {
     let first = samples.iter().position(|s| s.0 >= t0_ns)?;
     let s = &samples[first..];
+    // The stretch runs up to and including the first sample REST_FOR_S after s[i], so it covers
+    // REST_FOR_S whatever the spacing of the samples.
     (0..s.len()).find_map(|i| {
-        let stretch = s[i..]
-            .iter()
-            .take_while(|x| x.1 - s[i].1 <= REST_FOR_S)
-            .collect::<Vec<_>>();
-        let long_enough = stretch.last()?.1 - s[i].1 >= REST_FOR_S * 0.99;
-        (long_enough && stretch.iter().all(|x| x.2 < REST_M_S)).then_some(s[i].0)
+        let end = i + s[i..].iter().position(|x| x.1 - s[i].1 >= REST_FOR_S)?;
+        s[i..=end].iter().all(|x| x.2 < REST_M_S).then_some(s[i].0)
     })
 }
 
@@ -381,7 +381,7 @@ impl ArmWatch {
             let mut line = String::new();
             while let Some(sink) = sink.upgrade() {
                 line.clear();
-                if writeln!(writer, "state").is_err() || reader.read_line(&mut line).is_err() {
+                if writer.write_all(b"state\n").is_err() || reader.read_line(&mut line).is_err() {
                     return;
                 }
                 if let Some(s) = parse_state(&line) {
@@ -631,4 +631,35 @@ pub fn resumes_after(
 pub fn one_at_a_time() -> std::sync::MutexGuard<'static, ()> {
     static ONE: Mutex<()> = Mutex::new(());
     ONE.lock().unwrap_or_else(|e| e.into_inner())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// `(host_ns, clock_s, speed)` samples every `dt_s`, moving until `stop_s`.
+    fn samples(dt_s: f64, stop_s: f64) -> Vec<(u64, f64, f64)> {
+        (0..(1.0 / dt_s) as usize)
+            .map(|i| i as f64 * dt_s)
+            .map(|t| ((t * 1e9) as u64, t, if t < stop_s { 0.02 } else { 0.0 }))
+            .collect()
+    }
+
+    #[test]
+    fn rest_is_found_whatever_the_spacing_of_the_samples() {
+        for dt_s in [0.004, 0.048, 0.07, 0.15] {
+            let t = rest_start(&samples(dt_s, 0.3), 0).expect("the rest");
+            let first_still = (0.3 / dt_s).ceil() * dt_s;
+            assert!((t as f64 * 1e-9 - first_still).abs() < 1e-6, "{dt_s}: {t}");
+        }
+    }
+
+    #[test]
+    fn a_rest_shorter_than_rest_for_s_is_not_a_rest() {
+        let mut s = samples(0.004, 2.0);
+        for x in s.iter_mut().filter(|x| x.1 > 0.5 && x.1 < 0.55) {
+            x.2 = 0.0;
+        }
+        assert_eq!(rest_start(&s, 0), None);
+    }
 }

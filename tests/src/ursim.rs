@@ -83,7 +83,9 @@ impl Ursim {
         stream
             .set_read_timeout(Some(Duration::from_secs(5)))
             .expect("setting a timeout");
-        writeln!(stream, "{command}").expect("sending a control command");
+        stream
+            .write_all(format!("{command}\n").as_bytes())
+            .expect("sending a control command");
         let mut answer = String::new();
         BufReader::new(stream)
             .read_line(&mut answer)

@@ -102,8 +102,10 @@ impl Dashboard {
             command: command.into(),
             source,
         };
-        self.writer.write_all(command.as_bytes()).map_err(io)?;
-        self.writer.write_all(b"\n").map_err(io)?;
+        // One segment per command: two small writes wait for the server's delayed ACK.
+        self.writer
+            .write_all(format!("{command}\n").as_bytes())
+            .map_err(io)?;
         self.read_line(command)
     }
 

@@ -13,17 +13,28 @@ pub enum After {
     Close,
 }
 
+/// Writes one line in a single segment: with Nagle's algorithm on, a line written in two pieces
+/// waits for the peer's delayed ACK (40 ms on Linux), which made every poll of the control
+/// channel take 48 ms.
+fn send_line(writer: &mut TcpStream, line: &str) -> std::io::Result<()> {
+    let mut bytes = Vec::with_capacity(line.len() + 1);
+    bytes.extend_from_slice(line.as_bytes());
+    bytes.push(b'\n');
+    writer.write_all(&bytes)
+}
+
 /// Writes `greeting` (if any), then answers each line with `answer` until the peer leaves.
 pub fn serve(
     stream: TcpStream,
     greeting: Option<&str>,
     mut answer: impl FnMut(&str) -> (String, After),
 ) {
+    let _ = stream.set_nodelay(true);
     let Ok(mut writer) = stream.try_clone() else {
         return;
     };
     if let Some(g) = greeting
-        && writeln!(writer, "{g}").is_err()
+        && send_line(&mut writer, g).is_err()
     {
         return;
     }
@@ -34,13 +45,16 @@ pub fn serve(
         match reader.by_ref().take(MAX_LINE).read_line(&mut line) {
             Ok(0) | Err(_) => return,
             Ok(_) if !line.ends_with('\n') && line.len() as u64 >= MAX_LINE => {
-                let _ = writeln!(writer, "error: line longer than {MAX_LINE} bytes");
+                let _ = send_line(
+                    &mut writer,
+                    &format!("error: line longer than {MAX_LINE} bytes"),
+                );
                 return;
             }
             Ok(_) => {}
         }
         let (reply, after) = answer(line.trim());
-        if writeln!(writer, "{reply}").is_err() || matches!(after, After::Close) {
+        if send_line(&mut writer, &reply).is_err() || matches!(after, After::Close) {
             return;
         }
     }
