@@ -7,8 +7,11 @@ use candle_nn::VarBuilder;
 
 #[derive(Debug, Clone)]
 pub struct ConvTranspose1d {
-    /// (out, in, k): the PyTorch weight transposed and flipped along k.
-    kernel: Tensor,
+    /// (in, out, k), as PyTorch stores it. The flipped kernel is derived from it on every
+    /// forward: derived once, it would be a copy the optimiser's in-place updates never reach.
+    weight: Tensor,
+    /// Indices k-1 .. 0, to flip the kernel.
+    flip: Tensor,
     bias: Tensor,
     stride: usize,
     padding: usize,
@@ -36,13 +39,9 @@ impl ConvTranspose1d {
         let weight = vb.get_with_hints((cin, cout, k), "weight", init)?;
         let bias = vb.get_with_hints(cout, "bias", init)?;
         let flip = Tensor::from_vec((0..k as u32).rev().collect::<Vec<_>>(), k, weight.device())?;
-        let kernel = weight
-            .transpose(0, 1)?
-            .contiguous()?
-            .index_select(&flip, 2)?
-            .contiguous()?;
         Ok(Self {
-            kernel,
+            weight,
+            flip,
             bias,
             stride,
             padding,
@@ -57,7 +56,14 @@ impl Module for ConvTranspose1d {
         if l == 0 {
             candle_core::bail!("ConvTranspose1d got an empty sequence");
         }
-        let k = self.kernel.dim(D::Minus1)?;
+        // (out, in, k), flipped along k.
+        let kernel = self
+            .weight
+            .transpose(0, 1)?
+            .contiguous()?
+            .index_select(&self.flip, 2)?
+            .contiguous()?;
+        let k = kernel.dim(D::Minus1)?;
         let spread = if self.stride > 1 {
             let zeros = Tensor::zeros((b, c, l, self.stride - 1), x.dtype(), x.device())?;
             Tensor::cat(&[&x.unsqueeze(3)?, &zeros], 3)?
@@ -69,7 +75,7 @@ impl Module for ConvTranspose1d {
         let edge = k - 1 - self.padding;
         let padded = spread.pad_with_zeros(2, edge, edge)?;
         padded
-            .conv1d(&self.kernel, 0, 1, 1, 1)?
+            .conv1d(&kernel, 0, 1, 1, 1)?
             .broadcast_add(&self.bias.reshape((1, (), 1))?)
     }
 }
@@ -116,5 +122,26 @@ mod tests {
             let grads = ours.sqr().unwrap().sum_all().unwrap().backward().unwrap();
             assert!(grads.get(x.as_tensor()).is_some());
         }
+    }
+
+    #[test]
+    fn an_update_of_the_weight_variable_changes_the_output() {
+        let dev = Device::Cpu;
+        let vm = candle_nn::VarMap::new();
+        let vb = VarBuilder::from_varmap(&vm, DType::F32, &dev);
+        let conv = ConvTranspose1d::new(3, 2, 4, 2, 1, vb).unwrap();
+        let x = Tensor::ones((1, 3, 5), DType::F32, &dev).unwrap();
+        let before = conv.forward(&x).unwrap().sum_all().unwrap();
+        let before: f32 = before.to_scalar().unwrap();
+        let weight = &vm.data().lock().unwrap()["weight"];
+        weight.set(&(weight.as_tensor() + 1.0).unwrap()).unwrap();
+        let after: f32 = conv
+            .forward(&x)
+            .unwrap()
+            .sum_all()
+            .unwrap()
+            .to_scalar()
+            .unwrap();
+        assert!((after - before).abs() > 1.0, "{before} -> {after}");
     }
 }
