@@ -30,7 +30,10 @@ pub enum RecordError {
         source: std::io::Error,
     },
     /// Writing failed (a full disk, typically).
-    #[error("cannot write {path}: {source}; is the disk full? (df -h {dir})")]
+    #[error(
+        "cannot write {path}: {}; is the disk full? free space in {dir} (df -h {dir}) or point recorder.directory at a larger disk, then restart flowrt-recorder",
+        os_error(.source)
+    )]
     Write {
         /// The episode file.
         path: PathBuf,
@@ -283,7 +286,41 @@ impl EpisodeWriter {
     }
 }
 
+/// The OS error behind an mcap error (mcap's own text for I/O is "I/O error from writing, or
+/// reading a compression stream", which hides ENOSPC), or mcap's text where there is none.
+fn os_error(e: &mcap::McapError) -> String {
+    let mut cause: Option<&(dyn std::error::Error + 'static)> = Some(e);
+    while let Some(c) = cause {
+        if let Some(io) = c.downcast_ref::<std::io::Error>() {
+            return io.to_string();
+        }
+        cause = c.source();
+    }
+    e.to_string()
+}
+
 fn dir_of(path: &Path) -> String {
     path.parent()
         .map_or_else(|| ".".to_owned(), |p| p.display().to_string())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_write_error_names_the_file_the_os_error_and_the_fix() {
+        let e = RecordError::Write {
+            path: PathBuf::from("/rec/episode-1.mcap"),
+            dir: "/rec".to_owned(),
+            source: mcap::McapError::Io(std::io::Error::from_raw_os_error(libc::ENOSPC)),
+        };
+        let text = e.to_string();
+        assert!(
+            text.starts_with("cannot write /rec/episode-1.mcap: No space left on device")
+                && text.contains("df -h /rec")
+                && text.contains("recorder.directory"),
+            "{text}"
+        );
+    }
 }

@@ -48,6 +48,10 @@ pub fn line(elapsed_s: f64, services: &[ServiceStatus<'_>]) -> String {
         dropped,
         get(of("recorder"), "lost"),
     );
+    // The recorder's STATUS starts with STOPPED after a write error (a full disk); its log says why.
+    if of("recorder").is_some_and(|s| s.starts_with("STOPPED")) {
+        line.push_str(", recording STOPPED (see flowrt-recorder's error)");
+    }
     for s in services {
         if s.state != "up" || s.restarts > 0 {
             line.push_str(&format!(" | {} {}", s.name, s.state));
@@ -96,6 +100,16 @@ mod tests {
         assert_eq!(
             line(12.0, &services),
             "[   12 s] chunks 31 | late 2 starved 1 rejected 0 | servo wake-up p99 240 us, missed periods 7, faults 0 | inference p50 predictor 41.20 ms, policy 120.50 ms | frames dropped 3, recorder lost 0 | ursim restarting (restarts 1)"
+        );
+    }
+
+    #[test]
+    fn a_recorder_that_stopped_recording_is_shown() {
+        let stopped = "STOPPED (cannot write /rec/e.mcap: No space left on device (os error 28)) frames=9 lost=0 unwritten=4";
+        let line = line(3.0, &[up("recorder", stopped)]);
+        assert!(
+            line.ends_with("recorder lost 0, recording STOPPED (see flowrt-recorder's error)"),
+            "{line}"
         );
     }
 
