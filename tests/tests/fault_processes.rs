@@ -14,11 +14,12 @@ use std::time::Duration;
 use flowrt_runtime::bus::Bus;
 use flowrt_runtime::msg::{EventKind, FlowHeader, topic};
 use flowrt_runtime::time::now_ns;
-use flowrt_tests::fault::{ArmWatch, Reaction, UP_WAIT, Up, nodes, rest_start, state_speeds};
+use flowrt_tests::fault::{
+    ArmWatch, Reaction, STREAM_ACTION, UP_WAIT, Up, first_after, moving_after, nodes,
+    one_at_a_time, rest_start, state_speeds,
+};
 use flowrt_tests::servo::{Observer, Producer, distance, position, velocities};
 
-/// 20 mm/s along +x and 10 mm/s along -y at 100 ms per action, gripper half open.
-const ACTION: [f64; 7] = [0.002, -0.001, 0.0, 0.0, 0.0, 0.0, 0.04];
 /// Fastest the arm may creep while a restarted servo holds it `[m/s]`.
 const HOLD_M_S: f64 = 0.01;
 /// Long enough to see the chunks of a running pipeline executed.
@@ -38,7 +39,7 @@ fn flow_gated_policy(namespace: &str) -> Producer {
         .expect("flow");
     // The newest flow: (request it answers, capture time of its frame).
     let newest = Rc::new(Cell::new((0u64, 0u64)));
-    let mut policy = Producer::new(Duration::from_millis(30), ACTION);
+    let mut policy = Producer::new(Duration::from_millis(30), STREAM_ACTION);
     // h_e actions and no spare ones: a dead predictor's restart (backoff, start-up, first
     // inference) outlasts what the servo holds, so the arm must stop, not ride through.
     policy.len = 4;
@@ -50,20 +51,6 @@ fn flow_gated_policy(namespace: &str) -> Producer {
         let (answered, t_obs_ns) = newest.get();
         (answered >= request_seq).then_some(t_obs_ns)
     })
-}
-
-/// Whether an action of a chunk was executed in a state published after `t_ns`.
-fn moving_after(up: &Observer, t_ns: u64) -> bool {
-    up.states
-        .iter()
-        .any(|p| p.publish_ns > t_ns && p.state.action_index != u32::MAX)
-}
-
-/// Position in `events` of the first event of `kind` published after `t_ns`.
-fn first_after(up: &Observer, t_ns: u64, kind: EventKind) -> Option<usize> {
-    up.events
-        .iter()
-        .position(|e| e.t_ns > t_ns && e.kind == kind.code())
 }
 
 /// Where the chunks of a run come from.
@@ -78,6 +65,7 @@ enum Chunks {
 /// at rest within the limits, the service restarted by `flowrt up`, motion resumed on a fresh
 /// chunk, the dead process's iceoryx2 registrations reclaimed.
 fn kill_mid_run(service: &'static str, test: &'static str, chunks: Chunks) {
+    let _one = one_at_a_time();
     let backend = match chunks {
         Chunks::Scripted => "backend = \"external\"",
         Chunks::Real => "backend = \"rust\"",
@@ -252,6 +240,7 @@ fn a_killed_policy_starves_the_servo_to_a_stop_and_its_restart_resumes_the_arm()
 #[test]
 fn a_killed_servo_is_stopped_by_the_robot_watchdog_and_its_restart_holds_the_pose() {
     let test = "fault_processes::a_killed_servo_is_stopped_by_the_robot_watchdog_and_its_restart_holds_the_pose";
+    let _one = one_at_a_time();
     let mut up = Up::start(
         "servo_kill",
         &[
@@ -261,7 +250,7 @@ fn a_killed_servo_is_stopped_by_the_robot_watchdog_and_its_restart_holds_the_pos
     );
     up.wait_all_ready();
     let arm = ArmWatch::start(up.control);
-    let mut policy = Producer::new(Duration::from_millis(30), ACTION);
+    let mut policy = Producer::new(Duration::from_millis(30), STREAM_ACTION);
     up.run_for(RUN, Some(&mut policy));
     // Kill it while the arm moves (on a loaded machine the stream of chunks has gaps).
     up.until(
