@@ -1,9 +1,9 @@
 //! Turns `target/fault-reactions.jsonl` (appended by the fault tests) into the README's table:
-//! fault | expected behaviour | test | measured reaction time, the newest line per test.
+//! fault | expected behaviour | test | measured reaction time, the newest line per test, by test.
 //!
 //! `cargo run --release -p flowrt-tests --bin fault-table [FILE]`
 
-use std::collections::BTreeMap;
+use std::collections::{BTreeMap, BTreeSet};
 
 fn main() -> anyhow::Result<()> {
     let path = std::env::args_os()
@@ -16,8 +16,7 @@ fn main() -> anyhow::Result<()> {
             path.display()
         )
     })?;
-    // The newest line per (fault, test): later lines replace earlier ones.
-    let mut rows: BTreeMap<(String, String), serde_json::Value> = BTreeMap::new();
+    let mut lines = Vec::new();
     for (n, line) in text
         .lines()
         .enumerate()
@@ -25,12 +24,21 @@ fn main() -> anyhow::Result<()> {
     {
         let v: serde_json::Value = serde_json::from_str(line)
             .map_err(|e| anyhow::anyhow!("{}:{}: not a JSON line: {e}", path.display(), n + 1))?;
-        let field = |k: &str| v[k].as_str().unwrap_or_default().to_owned();
-        rows.insert((field("fault"), field("test")), v);
+        lines.push(v);
+    }
+    // Each test reports one fault, so the newest line of a test stands for it, and a line whose
+    // fault or test a newer line names again is from before a rename of the one or the other.
+    let field = |v: &serde_json::Value, k: &str| v[k].as_str().unwrap_or_default().to_owned();
+    let (mut faults, mut rows) = (BTreeSet::new(), BTreeMap::new());
+    for v in lines.iter().rev() {
+        let (fault, test) = (field(v, "fault"), field(v, "test"));
+        if !rows.contains_key(&test) && faults.insert(fault.clone()) {
+            rows.insert(test, (fault, v));
+        }
     }
     println!("| fault | expected behaviour | test | reaction |");
     println!("| --- | --- | --- | ---: |");
-    for ((fault, test), v) in &rows {
+    for (test, (fault, v)) in &rows {
         let reaction = match (v["reaction_ms"].as_f64(), v["detail"].as_str()) {
             (Some(ms), _) => format!("{ms:.0} ms"),
             (None, Some(detail)) => detail.to_owned(),
