@@ -1,6 +1,7 @@
 //! ConvTranspose1d with a backward pass: candle's `conv_transpose1d` has none, so the transposed
 //! convolution is computed as zero insertion, zero padding and a `conv1d` with the flipped kernel,
-//! from the same `weight` (in, out, k) and `bias` tensors as PyTorch's `nn.ConvTranspose1d`.
+//! from the same `weight` (in, out, k) and `bias` tensors as PyTorch's `nn.ConvTranspose1d`
+//! ([`crate::conv1d`]: candle's own conv1d has wrong gradients too).
 
 use candle_core::{D, Module, Result, Tensor};
 use candle_nn::VarBuilder;
@@ -74,9 +75,11 @@ impl Module for ConvTranspose1d {
         };
         let edge = k - 1 - self.padding;
         let padded = spread.pad_with_zeros(2, edge, edge)?;
-        padded
-            .conv1d(&kernel, 0, 1, 1, 1)?
-            .broadcast_add(&self.bias.reshape((1, (), 1))?)
+        crate::conv1d::conv1d(&padded, &kernel, 0, 1)?.broadcast_add(&self.bias.reshape((
+            1,
+            (),
+            1,
+        ))?)
     }
 }
 

@@ -21,10 +21,11 @@
 //! Models follow candle-transformers' layout: a `Config` with presets (`tiny` for two CPU cores,
 //! `paper` for the real sizes), `Model::new(&cfg, vb)` with `vb.pp(..)` mirroring the checkpoint's
 //! names, and `forward`. Forward passes record gradients when their inputs or weights do (see
-//! [`layer_norm`], [`conv_transpose`]), so the same models train.
+//! [`layer_norm`], [`conv1d`], [`conv_transpose`]), so the same models train.
 
 pub mod activation;
 pub mod attention;
+pub mod conv1d;
 pub mod conv_transpose;
 pub mod dinov2;
 pub mod flow_cnn;

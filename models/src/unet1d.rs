@@ -7,8 +7,9 @@
 
 use crate::activation::mish;
 use crate::conv_transpose::ConvTranspose1d;
+use crate::conv1d::Conv1d;
 use candle_core::{D, Module, Result, Tensor};
-use candle_nn::{Conv1d, Conv1dConfig, GroupNorm, Linear, VarBuilder, conv1d, group_norm, linear};
+use candle_nn::{GroupNorm, Linear, VarBuilder, group_norm, linear};
 
 #[derive(Debug, Clone, PartialEq)]
 pub struct Config {
@@ -61,13 +62,9 @@ struct Conv1dBlock {
 
 impl Conv1dBlock {
     fn new(cin: usize, cout: usize, k: usize, n_groups: usize, vb: VarBuilder) -> Result<Self> {
-        let cfg = Conv1dConfig {
-            padding: k / 2,
-            ..Default::default()
-        };
         let vb = vb.pp("block");
         Ok(Self {
-            conv: conv1d(cin, cout, k, cfg, vb.pp(0))?,
+            conv: Conv1d::new(cin, cout, k, k / 2, 1, vb.pp(0))?,
             norm: group_norm(n_groups, cout, 1e-5, vb.pp(1))?,
         })
     }
@@ -100,13 +97,7 @@ impl ResidualBlock {
         let residual_conv = if cin == cout {
             None
         } else {
-            Some(conv1d(
-                cin,
-                cout,
-                1,
-                Conv1dConfig::default(),
-                vb.pp("residual_conv"),
-            )?)
+            Some(Conv1d::new(cin, cout, 1, 0, 1, vb.pp("residual_conv"))?)
         };
         Ok(Self {
             blocks: [
@@ -179,11 +170,6 @@ impl ConditionalUnet1D {
         for (i, &(din, dout)) in in_out.iter().enumerate() {
             let vb = down_vb.pp(i);
             let is_last = i + 1 == in_out.len();
-            let stride2 = Conv1dConfig {
-                padding: 1,
-                stride: 2,
-                ..Default::default()
-            };
             down.push(Level {
                 res: [
                     ResidualBlock::new(din, dout, cfg, vb.pp(0))?,
@@ -192,7 +178,7 @@ impl ConditionalUnet1D {
                 resample: if is_last {
                     None
                 } else {
-                    Some(conv1d(dout, dout, 3, stride2, vb.pp(2).pp("conv"))?)
+                    Some(Conv1d::new(dout, dout, 3, 1, 2, vb.pp(2).pp("conv"))?)
                 },
             });
         }
@@ -237,7 +223,7 @@ impl ConditionalUnet1D {
             mid,
             up,
             final_block: Conv1dBlock::new(start, start, cfg.kernel_size, cfg.n_groups, fin.pp(0))?,
-            final_conv: conv1d(start, cfg.input_dim, 1, Conv1dConfig::default(), fin.pp(1))?,
+            final_conv: Conv1d::new(start, cfg.input_dim, 1, 0, 1, fin.pp(1))?,
         })
     }
 

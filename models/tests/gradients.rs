@@ -137,3 +137,49 @@ fn every_predictor_parameter_gets_a_gradient() {
         assert!(g > 0.0 && g.is_finite(), "{name} got gradient norm {g}");
     }
 }
+
+/// The UNet learns ε-prediction on one fixed chunk: with candle's conv1d gradients (wrong, see
+/// `flowrt_models::conv1d`) the loss stayed above 1.2 after 300 steps, worse than predicting 0.
+#[test]
+fn adamw_teaches_the_unet_to_predict_the_noise_of_one_chunk() {
+    use candle_nn::{AdamW, Optimizer, ParamsAdamW};
+    use flowrt_models::unet1d::{ConditionalUnet1D, Config};
+    use rand::Rng;
+    let dev = Device::Cpu;
+    let mut rng = ChaCha8Rng::seed_from_u64(0);
+    let vars = TrainableVars::new(0);
+    let net =
+        ConditionalUnet1D::new(&Config::tiny(7, 16), vars.var_builder(DType::F32, &dev)).unwrap();
+    let params = vars.vars().into_iter().map(|(_, v)| v).collect();
+    let mut opt = AdamW::new(
+        params,
+        ParamsAdamW {
+            lr: 1e-3,
+            ..Default::default()
+        },
+    )
+    .unwrap();
+    let ddpm = Scheduler::new(&scheduler::Config::ddpm()).unwrap();
+    let b = 16;
+    let x0 = (randn(&mut rng, (1, 16, 7), &dev).unwrap() * 0.5)
+        .unwrap()
+        .clamp(-1f32, 1f32)
+        .unwrap()
+        .repeat((b, 1, 1))
+        .unwrap();
+    let cond = Tensor::zeros((b, 16), DType::F32, &dev).unwrap();
+    let mut losses = Vec::new();
+    for _ in 0..200 {
+        let noise = randn(&mut rng, x0.shape(), &dev).unwrap();
+        let t: Vec<usize> = (0..b).map(|_| rng.random_range(0..100)).collect();
+        let noisy = ddpm.add_noise(&x0, &noise, &t).unwrap();
+        let ts =
+            Tensor::from_vec(t.iter().map(|&t| t as f32).collect::<Vec<_>>(), b, &dev).unwrap();
+        let pred = net.forward(&noisy, &ts, &cond).unwrap();
+        let loss = (pred - noise).unwrap().sqr().unwrap().mean_all().unwrap();
+        losses.push(loss.to_scalar::<f32>().unwrap());
+        opt.backward_step(&loss).unwrap();
+    }
+    let last: f32 = losses[180..].iter().sum::<f32>() / 20.0;
+    assert!(last < 0.3, "ε-prediction loss {} -> {last}", losses[0]);
+}
