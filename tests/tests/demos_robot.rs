@@ -1,8 +1,8 @@
 //! `flowrt demos --embodiment robot` as a user runs it: one episode through the real flowrt-ursim,
 //! flowrt-servo, synthetic camera and recorder with the scripted expert, then the dataset loader
 //! reads it back: the summary describes the demo, the steps have the asked shapes, the mask
-//! covers the box, and the executed deltas the loader derives from the measured poses follow the
-//! actions the expert sent.
+//! covers the box, and the loader's action labels are the actions the expert sent, as the servo
+//! executed them.
 
 use std::collections::BTreeMap;
 
@@ -92,10 +92,18 @@ fn a_robot_demo_is_recorded_succeeds_and_loads_with_its_actions() {
             }
         }
     }
-    // The path the commanded actions describe and the one the loader's executed deltas walk
-    // point the same way. The executed one is shorter: the servo composes each chunk from the
-    // pose measured at its t_obs, which lags the commanded one, so every chunk gives back the
-    // tracking lag (measured here: about half of the commanded path).
+    // The loader labels each step with the action executing in its middle: one of the commanded
+    // actions (or zero motion while the servo held), so the labels walk the commanded path, one
+    // step per action period. (The measured motion covers about half of it: the servo composes
+    // each chunk from the pose measured at its t_obs, which trails the command.)
+    for (k, s) in ep.steps.iter().enumerate() {
+        let a = s.action.unwrap();
+        let held = a[..6].iter().all(|v| *v == 0.0);
+        let sent = commanded
+            .iter()
+            .any(|c| (0..7).all(|j| c[j] as f32 == a[j]));
+        assert!(held || sent, "step {k}: {a:?} was never commanded");
+    }
     let path = |steps: &mut dyn Iterator<Item = [f64; 3]>| {
         let (mut len, mut net) = (0.0, [0.0; 3]);
         for d in steps {
@@ -116,7 +124,7 @@ fn a_robot_demo_is_recorded_succeeds_and_loads_with_its_actions() {
     );
     assert!(cmd_len > 0.2, "the expert barely moved: {cmd_len} m");
     assert!(
-        (0.3 * cmd_len..=1.05 * cmd_len).contains(&exe_len),
+        (0.8 * cmd_len..=1.2 * cmd_len).contains(&exe_len),
         "path {exe_len} m executed, {cmd_len} m commanded"
     );
     let dot: f64 = (0..3).map(|j| exe_net[j] * cmd_net[j]).sum();

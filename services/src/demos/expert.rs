@@ -13,6 +13,11 @@ use flowrt_runtime::msg::{ACTION_DIM, WorldState};
 use flowrt_world::objects::{Footprint, ObjectKind};
 use flowrt_world::table;
 use flowrt_world::tool::FINGER_HALF_X_M;
+use rt_config::{ActionFrame, Rotation};
+
+/// The convention of the expert's actions: base-frame translations, extrinsic Euler XYZ rotations
+/// (the embedded default's `robot.action_frame` and `robot.rotation`).
+pub const CONVENTION: (ActionFrame, Rotation) = (ActionFrame::Base, Rotation::EulerXyz);
 
 /// Fingertip height while pushing: below the box's top (3.5 cm), clear of the table.
 const PUSH_Z_M: f64 = 0.012;

@@ -1,9 +1,11 @@
 //! The action that takes the arm from one pose to the next, in the servo's convention: the
-//! inverse of `runtime::schedule::compose`, so a recorded motion becomes the chunk that would
-//! reproduce it.
+//! inverse of `runtime::schedule::compose`, so a recorded action can be re-expressed in the
+//! convention of another deployment.
 
 use flowrt_runtime::motion::{TcpPose, rotation};
 use flowrt_runtime::msg::ACTION_DIM;
+use flowrt_runtime::schedule::{compose, delta_rotation};
+use glam::DVec3;
 use glam::EulerRot;
 use rt_config::{ActionFrame, Rotation};
 
@@ -40,11 +42,30 @@ pub fn delta_action(
     [d.x, d.y, d.z, r[0], r[1], r[2], gripper_m]
 }
 
+/// `action`, commanded at `pose` in convention `from`, in convention `to`: the same target.
+pub fn convert(
+    action: &[f64; ACTION_DIM],
+    pose: &TcpPose,
+    from: (ActionFrame, Rotation),
+    to: (ActionFrame, Rotation),
+) -> [f64; ACTION_DIM] {
+    if from == to {
+        return *action;
+    }
+    let dq = delta_rotation([action[3], action[4], action[5]], from.1);
+    let target = compose(
+        pose,
+        DVec3::new(action[0], action[1], action[2]),
+        dq,
+        from.0,
+    );
+    delta_action(pose, &target, action[6], to.0, to.1)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
-    use flowrt_runtime::schedule::{compose, delta_rotation};
-    use glam::{DQuat, DVec3};
+    use glam::DQuat;
 
     #[test]
     fn composing_the_delta_gives_back_the_target() {
@@ -67,5 +88,24 @@ mod tests {
                 assert_eq!(a[6], 0.03);
             }
         }
+    }
+
+    #[test]
+    fn a_converted_action_reaches_the_same_target() {
+        let pose = TcpPose {
+            position_m: DVec3::new(0.3, -0.2, 0.1),
+            orientation: DQuat::from_rotation_x(std::f64::consts::PI),
+        };
+        let base = [0.004, -0.002, 0.001, 0.0, 0.0, 0.01, 0.02];
+        let from = (ActionFrame::Base, Rotation::EulerXyz);
+        let to = (ActionFrame::Tool, Rotation::Rotvec);
+        let tool = convert(&base, &pose, from, to);
+        // The tool points down: its y and z axes are the base's flipped.
+        assert!((tool[0] - 0.004).abs() < 1e-12 && (tool[1] - 0.002).abs() < 1e-12);
+        let back = convert(&tool, &pose, to, from);
+        for k in 0..ACTION_DIM {
+            assert!((back[k] - base[k]).abs() < 1e-12, "{k}: {back:?}");
+        }
+        assert_eq!(convert(&base, &pose, from, from), base);
     }
 }
