@@ -67,7 +67,7 @@ fn a_human_episode_loads_as_frames_and_masks_of_a_box_moving_to_its_goal() {
     let (agent_len, mask_len) = (3 * 96 * 96, 48 * 48);
     for step in steps {
         assert_eq!(step.agent.len(), agent_len);
-        assert!(step.hand.is_none() && step.proprio.is_none() && step.action.is_none());
+        assert!(step.hand.is_none() && step.proprio.is_none() && step.chunk.is_none());
         assert_eq!(step.masks.len(), 1);
         assert_eq!(step.masks[0].len(), mask_len);
     }

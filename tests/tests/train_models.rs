@@ -60,7 +60,10 @@ fn episodes(n: usize, agent_px: usize, hand_px: Option<usize>) -> Vec<Episode> {
                         hand: hand_px.map(|px| frame(px, 1.0 - x)),
                         masks: vec![mask(48, x)],
                         proprio: Some([0.1 + 0.004 * t as f32, -0.5, 0.2, 3.14, 0.0, 0.0, 0.04]),
-                        action: Some([0.004, 0.0005 * e as f32, 0.0, 0.0, 0.0, 0.001, 0.04]),
+                        chunk: Some(vec![
+                            [0.004, 0.0005 * e as f32, 0.0, 0.0, 0.0, 0.001, 0.04];
+                            16
+                        ]),
                     }
                 })
                 .collect();

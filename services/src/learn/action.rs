@@ -42,24 +42,37 @@ pub fn delta_action(
     [d.x, d.y, d.z, r[0], r[1], r[2], gripper_m]
 }
 
-/// `action`, commanded at `pose` in convention `from`, in convention `to`: the same target.
-pub fn convert(
-    action: &[f64; ACTION_DIM],
-    pose: &TcpPose,
-    from: (ActionFrame, Rotation),
-    to: (ActionFrame, Rotation),
-) -> [f64; ACTION_DIM] {
-    if from == to {
-        return *action;
-    }
-    let dq = delta_rotation([action[3], action[4], action[5]], from.1);
-    let target = compose(
+/// The pose `action` (in convention `conv`) commands from `pose`.
+pub fn apply(action: &[f64; ACTION_DIM], pose: &TcpPose, conv: (ActionFrame, Rotation)) -> TcpPose {
+    let dq = delta_rotation([action[3], action[4], action[5]], conv.1);
+    compose(
         pose,
         DVec3::new(action[0], action[1], action[2]),
         dq,
-        from.0,
-    );
-    delta_action(pose, &target, action[6], to.0, to.1)
+        conv.0,
+    )
+}
+
+/// `chunk`, anchored at `pose` in convention `from`, in convention `to`: the same waypoints.
+pub fn convert_chunk(
+    chunk: &[[f64; ACTION_DIM]],
+    pose: &TcpPose,
+    from: (ActionFrame, Rotation),
+    to: (ActionFrame, Rotation),
+) -> Vec<[f64; ACTION_DIM]> {
+    if from == to {
+        return chunk.to_vec();
+    }
+    let mut at = *pose;
+    chunk
+        .iter()
+        .map(|a| {
+            let next = apply(a, &at, from);
+            let converted = delta_action(&at, &next, a[6], to.0, to.1);
+            at = next;
+            converted
+        })
+        .collect()
 }
 
 #[cfg(test)]
@@ -91,21 +104,33 @@ mod tests {
     }
 
     #[test]
-    fn a_converted_action_reaches_the_same_target() {
+    fn a_converted_chunk_reaches_the_same_waypoints() {
         let pose = TcpPose {
             position_m: DVec3::new(0.3, -0.2, 0.1),
             orientation: DQuat::from_rotation_x(std::f64::consts::PI),
         };
-        let base = [0.004, -0.002, 0.001, 0.0, 0.0, 0.01, 0.02];
+        let chunk = [
+            [0.004, -0.002, 0.001, 0.0, 0.0, 0.01, 0.02],
+            [0.003, 0.001, -0.002, 0.02, 0.0, -0.01, 0.03],
+        ];
         let from = (ActionFrame::Base, Rotation::EulerXyz);
         let to = (ActionFrame::Tool, Rotation::Rotvec);
-        let tool = convert(&base, &pose, from, to);
+        let tool = convert_chunk(&chunk, &pose, from, to);
         // The tool points down: its y and z axes are the base's flipped.
-        assert!((tool[0] - 0.004).abs() < 1e-12 && (tool[1] - 0.002).abs() < 1e-12);
-        let back = convert(&tool, &pose, to, from);
-        for k in 0..ACTION_DIM {
-            assert!((back[k] - base[k]).abs() < 1e-12, "{k}: {back:?}");
+        assert!((tool[0][0] - 0.004).abs() < 1e-12 && (tool[0][1] - 0.002).abs() < 1e-12);
+        let (mut a, mut b) = (pose, pose);
+        for (c, t) in chunk.iter().zip(&tool) {
+            (a, b) = (apply(c, &a, from), apply(t, &b, to));
+            assert!((a.position_m - b.position_m).length() < 1e-12);
+            assert!(rotation::log(a.orientation * b.orientation.inverse()).length() < 1e-9);
         }
-        assert_eq!(convert(&base, &pose, from, from), base);
+        let back = convert_chunk(&tool, &pose, to, from);
+        for (x, y) in back.iter().zip(&chunk) {
+            assert!(
+                (0..ACTION_DIM).all(|k| (x[k] - y[k]).abs() < 1e-12),
+                "{back:?}"
+            );
+        }
+        assert_eq!(convert_chunk(&chunk, &pose, from, from), chunk);
     }
 }

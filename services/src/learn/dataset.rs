@@ -1,16 +1,16 @@
 //! Demo episodes into training samples: one [`Step`] per action period, with the frames already
 //! resized and normalised exactly as deployment's preprocessing does them, the task objects' mask,
-//! the proprioception at the frame's capture time and the action the servo executed from that
-//! step to the next.
+//! the proprioception at the frame's capture time and, at the steps the expert planned from, the
+//! chunk it planned.
 //!
-//! Actions are what the expert commanded (its chunks' actions, by the `chunk_id` and
-//! `action_index` of the robot state in the middle of the step), not the measured motion: the
-//! servo anchors every chunk at the measured pose and the arm trails its command (flowrt-ursim
-//! by about 0.2 s), so it covers only part of each commanded step. A policy trained on the
-//! measured deltas would command that shortfall again and move slower than the demos, chunk
-//! after chunk; commanding what the expert commanded moves the arm as the demos did. They are
-//! recorded in the expert's convention ([`crate::demos::expert::CONVENTION`]) and re-expressed
-//! in the one asked for.
+//! The labels are the expert's chunks, not the measured motion: the servo anchors every chunk at
+//! the pose measured at its `t_obs` and the arm trails its command (flowrt-ursim by about 0.2 s),
+//! so the arm covers only part of each commanded step, and the expert, re-planning from where the
+//! arm is, commands the catching up again in every chunk. Neither the measured deltas nor the
+//! executed actions strung together are a chunk anyone planned; the expert's chunk with the
+//! observation of its `t_obs` is what the policy has to reproduce. Chunks are recorded in the
+//! expert's convention ([`crate::demos::expert::CONVENTION`]) and re-expressed in the one asked
+//! for.
 //!
 //! Frames and masks are resized while an episode is read, so only the small tensors stay in
 //! memory (the tiny presets: ~110 KB per view and step).
@@ -20,7 +20,7 @@
 //! state's publish time and its `host_ns` is the recorder's clock offset (to within the publish
 //! delay, microseconds), which puts the states on the frames' time axis.
 
-use std::collections::{BTreeMap, HashMap};
+use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
 use flowrt_runtime::motion::TcpPose;
@@ -29,7 +29,7 @@ use foxglove::Decode;
 use glam::{DQuat, EulerRot};
 use rt_config::{ActionFrame, Rotation};
 
-use super::action::convert;
+use super::action::convert_chunk;
 use super::human_masks::ExternalMasks;
 use super::meta::{Embodiment, EpisodeMeta, task_labels};
 use crate::infer::preprocess::{FrameError, Preprocessor};
@@ -120,9 +120,9 @@ pub struct Step {
     pub masks: Vec<Vec<f32>>,
     /// `[x, y, z, euler xyz, gripper]` at the frame's capture time (robot demos).
     pub proprio: Option<[f32; PROPRIO_DIM]>,
-    /// The action executed from this step to the next, `[dx, dy, dz, r1, r2, r3, gripper]` in
-    /// the deployment's convention (robot demos): zero motion while the servo held.
-    pub action: Option<[f32; ACTION_DIM]>,
+    /// The chunk the expert planned from this step's observation (robot demos, about every h_e
+    /// steps), `[dx, dy, dz, r1, r2, r3, gripper]` per action in the deployment's convention.
+    pub chunk: Option<Vec<[f32; ACTION_DIM]>>,
 }
 
 /// One demo episode.
@@ -200,8 +200,8 @@ struct Raw {
     labels: BTreeMap<u64, Vec<u8>>,
     /// Robot states with their publish time, Unix ns.
     states: Vec<(u64, json::RobotState)>,
-    /// The actions of each chunk, by id.
-    chunks: HashMap<u64, Vec<[f64; ACTION_DIM]>>,
+    /// The chunks: `t_obs` (monotonic ns) and actions.
+    chunks: Vec<(u64, Vec<[f64; ACTION_DIM]>)>,
 }
 
 fn read_raw(rec: &Recording) -> Result<Raw, ReadError> {
@@ -216,7 +216,7 @@ fn read_raw(rec: &Recording) -> Result<Raw, ReadError> {
             }
             topic if topic == Channel::Actions.topic() => {
                 if let Ok(c) = serde_json::from_slice::<json::ActionChunk>(&m.data) {
-                    raw.chunks.insert(c.chunk_id, c.actions);
+                    raw.chunks.push((c.t_obs_ns, c.actions));
                 }
             }
             topic if topic == Channel::RobotState.topic() => {
@@ -381,27 +381,6 @@ fn tcp(p: &[f64; PROPRIO_DIM]) -> TcpPose {
     }
 }
 
-/// The action `state` was executing: its chunk's action at its index, or zero motion at the
-/// gripper's target while the servo held (or the chunk was not recorded).
-fn executed(
-    state: &json::RobotState,
-    chunks: &HashMap<u64, Vec<[f64; ACTION_DIM]>>,
-) -> [f64; ACTION_DIM] {
-    let commanded = state
-        .action_index
-        .and_then(|i| chunks.get(&state.chunk_id)?.get(i as usize));
-    match commanded {
-        Some(a) => *a,
-        None => std::array::from_fn(|k| {
-            if k == ACTION_DIM - 1 {
-                state.gripper_target_m
-            } else {
-                0.0
-            }
-        }),
-    }
-}
-
 /// Reads one episode into steps.
 pub fn load_episode(meta: EpisodeMeta, options: &LoadOptions) -> Result<Episode, DatasetError> {
     let path = meta.path.clone();
@@ -482,28 +461,29 @@ pub fn load_episode(meta: EpisodeMeta, options: &LoadOptions) -> Result<Episode,
             hand,
             masks,
             proprio: proprio.map(|p| p.map(|v| v as f32)),
-            action: None,
+            chunk: None,
         });
     }
-    // Robot demos: the action executing in the middle of each step; the last step has no
-    // successor.
-    if let Some(offset) = offset {
-        let unix = |s: &json::RobotState| (i128::from(s.host_ns) + offset).max(0) as u64;
-        for k in 0..steps.len().saturating_sub(1) {
-            let mid = steps[k].t_unix_ns + (steps[k + 1].t_unix_ns - steps[k].t_unix_ns) / 2;
-            let at = raw.states.partition_point(|(_, s)| unix(s) < mid);
-            let Some((_, state)) = raw.states.get(at).or(raw.states.last()) else {
+    // Robot demos: each chunk at the step nearest its t_obs (a later chunk of the same step
+    // replaces an earlier one), anchored at the pose of that time.
+    if let (Some(offset), Some(h)) = (offset, &states) {
+        let slack_ns = dt_ns / 2;
+        let to = (options.action_frame, options.rotation);
+        for (t_obs, actions) in &raw.chunks {
+            let t = (i128::from(*t_obs) + offset).max(0) as u64;
+            let k = steps.partition_point(|s| s.t_unix_ns < t);
+            let nearest = [k.saturating_sub(1), k.min(steps.len() - 1)]
+                .into_iter()
+                .min_by_key(|&i| steps[i].t_unix_ns.abs_diff(t));
+            let (Some(k), Some(pose)) = (nearest, h.at(t)) else {
                 continue;
             };
-            let a = executed(state, &raw.chunks);
-            let to = (options.action_frame, options.rotation);
-            let a = match states.as_ref().and_then(|h| h.at(steps[k].t_unix_ns)) {
-                Some(p) => convert(&a, &tcp(&p), crate::demos::expert::CONVENTION, to),
-                None => a,
-            };
-            steps[k].action = Some(a.map(|v| v as f32));
+            if steps[k].t_unix_ns.abs_diff(t) > slack_ns {
+                continue;
+            }
+            let chunk = convert_chunk(actions, &tcp(&pose), crate::demos::expert::CONVENTION, to);
+            steps[k].chunk = Some(chunk.iter().map(|a| a.map(|v| v as f32)).collect());
         }
-        steps.pop();
     }
     Ok(Episode { meta, steps })
 }

@@ -28,7 +28,7 @@ use serde::Serialize;
 
 use super::optim::{Ema, Trainer};
 use super::progress::Progress;
-use super::samples::{At, Batches, every_step, future, observed, split};
+use super::samples::{At, Batches, future, observed, planned_steps, split};
 use super::{Run, TrainError, sibling, write_json};
 use crate::infer::model::embed_instruction;
 use crate::infer::proprio::PROPRIO_DIM;
@@ -179,8 +179,7 @@ struct Data<'a> {
 }
 
 impl Data<'_> {
-    /// Observations and the demo's action chunks (B, horizon, 7): past the end, zero motion
-    /// with the last gripper width.
+    /// Observations and the expert's chunks (B, horizon, 7) of planned steps.
     fn batch(&self, at: &[At]) -> Result<(PolicyObs, Tensor), TrainError> {
         let (cfg, b) = (self.cfg, at.len());
         let (mut agent, mut hand, mut proprio) = (Vec::new(), Vec::new(), Vec::new());
@@ -205,14 +204,13 @@ impl Data<'_> {
                 }
                 Flows::Zero => flow.resize(flow.len() + cfg.flow.h_f * fh * fw, 0.0),
             }
+            // Chunks shorter than the horizon hold zero motion with their last gripper width.
+            let chunk = steps[a.t].chunk.as_deref().unwrap_or_default();
             let mut last = [0f32; ACTION_DIM];
             for j in 0..cfg.horizon {
-                let a = match steps.get(a.t + j).and_then(|s| s.action) {
-                    Some(a) => a,
-                    None => {
-                        std::array::from_fn(|k| if k == ACTION_DIM - 1 { last[k] } else { 0.0 })
-                    }
-                };
+                let a = chunk.get(j).copied().unwrap_or_else(|| {
+                    std::array::from_fn(|k| if k == ACTION_DIM - 1 { last[k] } else { 0.0 })
+                });
                 last = a;
                 actions.extend_from_slice(&a);
             }
@@ -243,9 +241,10 @@ fn check_steps(episodes: &[Episode], opts: &Options) -> Result<(), TrainError> {
                 || s.proprio.is_none()
                 || s.masks.first().map(Vec::len) != Some(fh * fw)
         });
-        if bad.is_some() || e.steps.is_empty() {
+        let planned = e.steps.iter().any(|s| s.chunk.is_some());
+        if bad.is_some() || !planned {
             return Err(TrainError::Data(format!(
-                "{}: the policy trains on robot demos with both views at {px}x{px}, proprioception and {fh}x{fw} masks; this episode ({} demo) has no such steps",
+                "{}: the policy trains on robot demos with both views at {px}x{px}, proprioception, {fh}x{fw} masks and the expert's recorded chunks; this episode ({} demo) has no such steps",
                 e.meta.path.display(),
                 e.meta.embodiment
             )));
@@ -255,14 +254,14 @@ fn check_steps(episodes: &[Episode], opts: &Options) -> Result<(), TrainError> {
 }
 
 /// Min and max over the steps' values of `get`, per dimension.
-fn limits<const N: usize>(
-    episodes: &[Episode],
+fn limits<'a, const N: usize, I: IntoIterator<Item = &'a [f32; N]>>(
+    episodes: &'a [Episode],
     which: &[usize],
-    get: impl Fn(&crate::learn::Step) -> Option<[f32; N]>,
+    get: impl Fn(&'a crate::learn::Step) -> I,
 ) -> ([f32; N], [f32; N]) {
     let (mut lo, mut hi) = ([f32::INFINITY; N], [f32::NEG_INFINITY; N]);
     for &e in which {
-        for v in episodes[e].steps.iter().filter_map(&get) {
+        for v in episodes[e].steps.iter().flat_map(&get) {
             for k in 0..N {
                 lo[k] = lo[k].min(v[k]);
                 hi[k] = hi[k].max(v[k]);
@@ -296,7 +295,7 @@ pub fn train(
     let vars = TrainableVars::new(opts.seed);
     FlowPolicy::new(cfg, vars.var_builder(DType::F32, device))
         .map_err(what("building the policy"))?;
-    let (mut a_lo, mut a_hi) = limits(episodes, &train_eps, |s| s.action);
+    let (mut a_lo, mut a_hi) = limits(episodes, &train_eps, |s| s.chunk.iter().flatten());
     // Chunks past an episode's end hold zero motion: keep zero inside the range. A (nearly)
     // constant dimension gets a range of MIN_ACTION_RANGE around its value: MinMax would map
     // it by a shift, and a sample short of -1 would then move up to 2 m or 2 rad in one step.
@@ -309,7 +308,7 @@ pub fn train(
             (a_lo[k], a_hi[k]) = (mid - MIN_ACTION_RANGE / 2.0, mid + MIN_ACTION_RANGE / 2.0);
         }
     }
-    let (p_lo, p_hi) = limits(episodes, &train_eps, |s| s.proprio);
+    let (p_lo, p_hi) = limits(episodes, &train_eps, |s| s.proprio.as_ref());
     let named: HashMap<String, _> = vars.vars().into_iter().collect();
     for (name, v) in [
         ("normalizer.action.min", &a_lo[..]),
@@ -355,7 +354,7 @@ pub fn train(
         flow_hw: opts.flow_hw,
         device: device.clone(),
     };
-    let samples = every_step(episodes, &train_eps);
+    let samples = planned_steps(episodes, &train_eps);
     let n_train = samples.len();
     let mut batches = Batches::new(samples);
     let mut progress = Progress::new("policy", opts.steps);
@@ -492,7 +491,7 @@ fn evaluate(
     batch: usize,
     ddpm: &Scheduler,
 ) -> Result<HeldOut, TrainError> {
-    let samples = every_step(data.episodes, held);
+    let samples = planned_steps(data.episodes, held);
     let what = || TrainError::candle("evaluating the held-out episodes");
     let mut rng = ChaCha8Rng::seed_from_u64(0);
     let (mut loss, mut n) = (0.0, 0.0);

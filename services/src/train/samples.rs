@@ -25,6 +25,15 @@ pub fn every_step(episodes: &[Episode], which: &[usize]) -> Vec<At> {
         .collect()
 }
 
+/// The steps of `episodes` (those listed in `which`) the expert planned a chunk from: the
+/// policy's samples.
+pub fn planned_steps(episodes: &[Episode], which: &[usize]) -> Vec<At> {
+    every_step(episodes, which)
+        .into_iter()
+        .filter(|a| episodes[a.episode].steps[a.t].chunk.is_some())
+        .collect()
+}
+
 /// The h_o observed steps ending at `t`, oldest first.
 pub fn observed(t: usize, h_o: usize) -> impl Iterator<Item = usize> {
     (0..h_o).map(move |k| (t + k + 1).saturating_sub(h_o))
