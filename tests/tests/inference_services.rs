@@ -479,6 +479,40 @@ fn the_policy_carries_on_through_a_killed_and_restarted_predictor() {
     assert_eq!(q["flows_matched"], 2.0, "{q:?}");
 }
 
+/// A restarted servo numbers its requests from 1 again: the policy must not take the flow it
+/// holds for request 2 of the old numbering as the answer to the new request 1.
+#[test]
+fn a_restarted_servos_requests_are_not_answered_by_an_old_flow() {
+    let Rig {
+        _serial,
+        _dir,
+        ns,
+        servo,
+        predictor,
+        policy,
+        ..
+    } = Rig::start("renumbered");
+    let world = World::start(&ns);
+    settle();
+
+    servo.request(1);
+    servo.chunk_for(1, &policy);
+    servo.request(2);
+    servo.chunk_for(2, &policy);
+    // No predictor answers from here on: only the held flow (of request 2) could.
+    predictor.kill9();
+    servo.request(1);
+    let chunk = servo.chunk_for(1, &policy);
+    drop(world);
+    let q = policy.stop();
+    assert_eq!(chunk.timing.request_seq, 1);
+    assert_eq!(
+        q["flow_timeouts"], 1.0,
+        "the renumbered request waited for a flow of its own: {q:?}"
+    );
+    assert_eq!(q["flows_matched"], 2.0, "{q:?}");
+}
+
 #[test]
 fn continuous_trigger_runs_both_models_back_to_back_on_fresh_frames() {
     let Rig {

@@ -4,9 +4,8 @@
 //! Every episode starts the deployment afresh: flowrt-ursim (the arm at its start pose),
 //! flowrt-servo, the predictor, the policy, flowrt-recorder and, last, the synthetic camera with
 //! the episode's world seed. Keeping the models up across episodes would save well under a second
-//! each, but a restarted servo numbers its requests from 1 again, and flowrt-policy takes the flow
-//! it still holds (answering a request numbered higher) as the answer to the new episode's first
-//! requests: a flow of the previous world.
+//! each, but every service would carry state of the previous world into the next (the frame
+//! windows, the flow held for a timeout), and each episode's recording should cover exactly it.
 //! Success is the world's own check, read from `sim/world` as the camera steps it; an episode
 //! ends at success or at the task's time limit. Jerkiness (Eq. 14) and the servo's late/starved
 //! counts come from the episode's recording through the recorder's metrics, so

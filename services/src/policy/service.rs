@@ -208,6 +208,9 @@ pub fn run(cfg: &rt_config::Config, mut model: PolicyModel) -> Result<Summary, B
     let mut latency = LatencyLog::new("flowrt-policy", REPORT_PERIOD_NS, now_ns());
     let mut summary = Summary::default();
     let mut last_obs_seq = 0;
+    let mut last_request_seq = 0;
+    // Flows published before this (monotonic ns) answer no request: see below.
+    let mut renumbered_ns = 0;
     let mut flow_values = Vec::new();
     let mut health = ready("flowrt-policy");
 
@@ -227,6 +230,12 @@ pub fn run(cfg: &rt_config::Config, mut model: PolicyModel) -> Result<Summary, B
             })?;
             continue;
         };
+        // A restarted servo numbers its requests from 1 again: a flow of the old numbering
+        // would "answer" them with masks of observations long gone.
+        if request_seq > 0 && request_seq < last_request_seq {
+            renumbered_ns = now_ns();
+        }
+        last_request_seq = request_seq;
         let Some(mut obs_seq) = newest else {
             inputs.trigger_skips.skip(&"no agent frame has arrived yet");
             continue;
@@ -241,6 +250,7 @@ pub fn run(cfg: &rt_config::Config, mut model: PolicyModel) -> Result<Summary, B
         };
         let answered = loop {
             if let Some(f) = &inputs.flow
+                && f.header().infer_end_ns >= renumbered_ns
                 && flow::answers(f.header(), request_seq, obs_seq)
             {
                 break true;
