@@ -15,6 +15,14 @@ use glam::{DQuat, DVec3, EulerRot};
 /// Values of one proprioception vector.
 pub const PROPRIO_DIM: usize = 7;
 
+/// The TCP pose a proprioception vector holds.
+pub fn tcp_pose(p: &[f64; PROPRIO_DIM]) -> flowrt_runtime::motion::TcpPose {
+    flowrt_runtime::motion::TcpPose {
+        position_m: DVec3::new(p[0], p[1], p[2]),
+        orientation: DQuat::from_euler(EulerRot::XYZ, p[3], p[4], p[5]),
+    }
+}
+
 #[derive(Debug, Clone, Copy)]
 struct Sample {
     t_ns: u64,

@@ -23,17 +23,15 @@
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
-use flowrt_runtime::motion::TcpPose;
 use flowrt_runtime::msg::{self, ACTION_DIM, FrameHeader, PixelFormat};
 use foxglove::Decode;
-use glam::{DQuat, EulerRot};
 use rt_config::{ActionFrame, Rotation};
 
 use super::action::convert_chunk;
 use super::human_masks::ExternalMasks;
 use super::meta::{Embodiment, EpisodeMeta, task_labels};
 use crate::infer::preprocess::{FrameError, Preprocessor};
-use crate::infer::proprio::{PROPRIO_DIM, StateHistory};
+use crate::infer::proprio::{PROPRIO_DIM, StateHistory, tcp_pose};
 use crate::recorder::{Channel, ReadError, Recording, json};
 
 /// A demo directory or episode could not be loaded.
@@ -374,13 +372,6 @@ pub fn task_mask(
     out
 }
 
-fn tcp(p: &[f64; PROPRIO_DIM]) -> TcpPose {
-    TcpPose {
-        position_m: glam::DVec3::new(p[0], p[1], p[2]),
-        orientation: DQuat::from_euler(EulerRot::XYZ, p[3], p[4], p[5]),
-    }
-}
-
 /// Reads one episode into steps.
 pub fn load_episode(meta: EpisodeMeta, options: &LoadOptions) -> Result<Episode, DatasetError> {
     let path = meta.path.clone();
@@ -481,7 +472,12 @@ pub fn load_episode(meta: EpisodeMeta, options: &LoadOptions) -> Result<Episode,
             if steps[k].t_unix_ns.abs_diff(t) > slack_ns {
                 continue;
             }
-            let chunk = convert_chunk(actions, &tcp(&pose), crate::demos::expert::CONVENTION, to);
+            let chunk = convert_chunk(
+                actions,
+                &tcp_pose(&pose),
+                crate::demos::expert::CONVENTION,
+                to,
+            );
             steps[k].chunk = Some(chunk.iter().map(|a| a.map(|v| v as f32)).collect());
         }
     }

@@ -8,3 +8,4 @@ pub mod flow;
 pub mod model;
 pub mod random_init;
 pub mod service;
+pub mod workspace;

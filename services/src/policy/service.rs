@@ -15,11 +15,12 @@ use rt_config::{FlowTimeout, Trigger};
 
 use super::flow;
 use super::model::{PolicyModel, View};
+use super::workspace::Workspace;
 use crate::infer::coalesce::Coalescer;
 use crate::infer::latency::{LatencyLog, LatencySummary};
 use crate::infer::lifecycle::ready;
 use crate::infer::model::InferError;
-use crate::infer::proprio::{PROPRIO_DIM, StateHistory};
+use crate::infer::proprio::{PROPRIO_DIM, StateHistory, tcp_pose};
 use crate::infer::shutdown;
 use crate::infer::skips::Skips;
 use crate::infer::window::FrameWindow;
@@ -57,6 +58,8 @@ pub struct Summary {
     pub flows_skipped: u64,
     /// Inferences that failed.
     pub failed: u64,
+    /// Chunks with waypoints moved into the servo's workspace box ([`super::workspace`]).
+    pub kept_inside: u64,
     /// Trigger to chunk, flow wait included.
     pub latency: LatencySummary,
 }
@@ -65,7 +68,7 @@ impl fmt::Display for Summary {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         write!(
             f,
-            "chunks={} requests={} coalesced={} requests_lost={} flows_matched={} reanchored={} flow_timeouts={} skipped={} frames_skipped={} flows_skipped={} failed={} {}",
+            "chunks={} requests={} coalesced={} requests_lost={} flows_matched={} reanchored={} flow_timeouts={} skipped={} frames_skipped={} flows_skipped={} failed={} kept_inside={} {}",
             self.chunks,
             self.requests,
             self.coalesced,
@@ -77,6 +80,7 @@ impl fmt::Display for Summary {
             self.frames_skipped,
             self.flows_skipped,
             self.failed,
+            self.kept_inside,
             self.latency
         )
     }
@@ -212,6 +216,7 @@ pub fn run(cfg: &rt_config::Config, mut model: PolicyModel) -> Result<Summary, B
     // Flows published before this (monotonic ns) answer no request: see below.
     let mut renumbered_ns = 0;
     let mut flow_values = Vec::new();
+    let workspace = Workspace::new(cfg);
     let mut health = ready("flowrt-policy");
 
     while !shutdown::requested() {
@@ -307,12 +312,16 @@ pub fn run(cfg: &rt_config::Config, mut model: PolicyModel) -> Result<Summary, B
                 (h, w)
             }
         };
-        let Some(rows) = count_failure(
+        let Some(mut rows) = count_failure(
             model.act(&steps, &flow_values, flow_hw),
             &mut summary.failed,
         ) else {
             continue;
         };
+        if let Some(pose) = inputs.history.at(t_obs_ns) {
+            let moved = workspace.keep_inside(&mut rows, &tcp_pose(&pose));
+            summary.kept_inside += u64::from(moved > 0);
+        }
         let mut chunk = ActionChunk {
             chunk_id: actions.sent() + 1,
             obs_seq,
