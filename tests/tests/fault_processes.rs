@@ -110,10 +110,6 @@ fn kill_mid_run(service: &'static str, test: &'static str, chunks: Chunks) {
         "late after starved: {:?}",
         up.kinds()
     );
-    Reaction::new(service_fault(service), test)
-        .expected("late, then starved: braking to zero within the limits; resumed on the first fresh chunk after the restart")
-        .measured(t0, starved_ns)
-        .append();
     // Braking: the speed the arm had when it starved only grows by what the jerk limit forces
     // while the acceleration ramps down, until it stands or a fresh chunk resumes it.
     up.until(
@@ -126,12 +122,27 @@ fn kill_mid_run(service: &'static str, test: &'static str, chunks: Chunks) {
         },
     );
     let resumed_ns = first_after(&up, starved_ns, EventKind::Resumed).map(|i| up.events[i].t_ns);
+    // The reaction is measured to the controlled state: the arm at rest, or (when a fresh chunk
+    // resumed it first) to `starved`, where braking began.
+    let reaction = Reaction::new(service_fault(service), test).expected(
+        "late, then starved: braking to zero within the limits; resumed on the first fresh chunk after the restart",
+    );
     match rest_start(&state_speeds(&up.states), starved_ns) {
-        Some(rest) if resumed_ns.is_none_or(|r| rest < r) => println!(
-            "{service}: at rest {:.0} ms after the kill",
-            (rest - t0) as f64 * 1e-6
-        ),
-        _ => println!("{service}: resumed before the arm stood"),
+        Some(rest) if resumed_ns.is_none_or(|r| rest < r) => {
+            println!(
+                "{service}: starved {:.0} ms and at rest {:.0} ms after the kill",
+                (starved_ns - t0) as f64 * 1e-6,
+                (rest - t0) as f64 * 1e-6
+            );
+            reaction.measured(t0, rest).append();
+        }
+        _ => {
+            println!("{service}: resumed before the arm stood");
+            reaction
+                .measured(t0, starved_ns)
+                .detail("to starved: resumed before at rest")
+                .append();
+        }
     }
     assert_brakes(&up, starved_ns, resumed_ns.unwrap_or(u64::MAX));
 

@@ -40,7 +40,8 @@ fn main() -> anyhow::Result<()> {
     println!("| --- | --- | --- | ---: |");
     for (test, (fault, v)) in &rows {
         let reaction = match (v["reaction_ms"].as_f64(), v["detail"].as_str()) {
-            (Some(ms), _) => format!("{ms:.0} ms"),
+            (Some(ms), Some(detail)) => format!("{ms:.0} ms ({detail})"),
+            (Some(ms), None) => format!("{ms:.0} ms"),
             (None, Some(detail)) => detail.to_owned(),
             (None, None) => "-".to_owned(),
         };
