@@ -4,7 +4,6 @@
 //! covers the box, and the loader's labels are the chunks the expert sent, at the steps it
 //! planned them from.
 
-
 use flowrt_services::learn::{Embodiment, LoadOptions, load};
 use flowrt_services::recorder::{Recording, json};
 use flowrt_tests::command;
@@ -111,4 +110,27 @@ fn a_robot_demo_is_recorded_succeeds_and_loads_with_its_actions() {
             );
         }
     }
+}
+
+/// The expert plans base-frame Euler-XYZ actions: a deployment that reads them otherwise is
+/// refused by name before anything starts, not recorded as nonsense.
+#[test]
+fn demos_refuse_a_deployment_of_another_action_convention() {
+    let dir = tempfile::tempdir().unwrap();
+    let config = dir.path().join("tool.toml");
+    std::fs::write(&config, "[robot]\naction_frame = \"tool\"\n").unwrap();
+    let run = command("flowrt")
+        .args(["demos", "--task", "1", "--count", "1", "--config"])
+        .arg(&config)
+        .arg("--out")
+        .arg(dir.path().join("demos"))
+        .output()
+        .unwrap();
+    let stderr = String::from_utf8_lossy(&run.stderr);
+    assert!(!run.status.success(), "{stderr}");
+    assert!(
+        stderr.contains("robot.action_frame") && stderr.contains("Tool"),
+        "{stderr}"
+    );
+    assert!(!dir.path().join("demos").exists(), "nothing was recorded");
 }

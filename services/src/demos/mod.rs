@@ -104,6 +104,13 @@ pub fn run(options: &DemosOptions) -> anyhow::Result<DemosReport> {
             episodes: Vec::new(),
         });
     }
+    let convention = (base.robot.action_frame, base.robot.rotation);
+    if convention != expert::CONVENTION {
+        anyhow::bail!(
+            "the robot expert plans {:?} actions; --config sets robot.action_frame and robot.rotation to {convention:?}: record demos with the expert's convention (training re-expresses them in yours)",
+            expert::CONVENTION
+        );
+    }
     if let Some(b) = options.behavior.as_deref().filter(|b| *b != "push") {
         anyhow::bail!(
             "the robot expert pushes: --behavior {b} is a human behaviour (use --embodiment human)"
