@@ -125,6 +125,15 @@ impl World {
         }
     }
 
+    /// Waits until the world has published agent frame `seq`.
+    fn wait_for_frame(&self, seq: u64) {
+        let end = Instant::now() + WAIT;
+        while self.capture_of(seq).is_none() {
+            assert!(Instant::now() < end, "agent frame {seq} never came");
+            std::thread::sleep(Duration::from_millis(5));
+        }
+    }
+
     fn capture_of(&self, seq: u64) -> Option<u64> {
         self.captures.lock().unwrap().get(&seq).copied()
     }
@@ -449,12 +458,16 @@ fn the_policy_carries_on_through_a_killed_and_restarted_predictor() {
     assert_valid(&first, &world);
 
     predictor.kill9();
+    // The policy may answer faster than a camera period: let a newer frame arrive first.
+    world.wait_for_frame(first.obs_seq + 1);
     servo.request(2);
     let blind = servo.chunk_for(2, &policy);
     assert_valid(&blind, &world);
     assert!(
         blind.obs_seq > first.obs_seq,
-        "a fresh observation, with the newest flow there was"
+        "a fresh observation, with the newest flow there was: {} then {}",
+        first.obs_seq,
+        blind.obs_seq
     );
 
     let predictor = Service::start("flowrt-predictor", &cfg);
