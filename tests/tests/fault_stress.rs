@@ -22,7 +22,9 @@ fn missed(up: &Observer, from_ns: u64, to_ns: u64) -> f64 {
         .iter()
         .filter(|e| e.t_ns >= from_ns && e.t_ns < to_ns)
         .map(|e| e.value)
-        .sum()
+        .sum::<f64>()
+        // An empty float sum is -0.0, which would print as "-0".
+        + 0.0
 }
 
 #[test]
