@@ -221,6 +221,14 @@ impl Up {
         self.wait_up(last, 0, None);
     }
 
+    /// Whether `flowrt up` reported a restart of `service` in its log lines from `from` on.
+    pub fn restarted_since(&self, service: &str, from: usize) -> bool {
+        let restarted = format!("flowrt up: {service} restarted");
+        self.log.lock().unwrap()[from..]
+            .iter()
+            .any(|l| l.starts_with(&restarted))
+    }
+
     /// The pid `service` runs as now (the newest ready/restarted line).
     pub fn pid(&self, service: &str) -> i32 {
         let ready = format!("flowrt up: {service} ready after");
@@ -269,12 +277,12 @@ impl Up {
     }
 }
 
-/// The pid of a `... (pid N)` or `... pid N)` line of `flowrt up`: the digits after the last
-/// `pid ` (a child's log line may be interleaved right behind them, as the children share the
-/// stream).
+/// The pid of a `... (pid N)` or `... pid N)` line of `flowrt up`: the digits after the first
+/// `pid ` (a child's log line, perhaps naming a pid of its own, may be interleaved right behind
+/// them, as the children share the stream).
 fn pid_in(line: &str) -> i32 {
-    line.rsplit("pid ")
-        .next()
+    line.split("pid ")
+        .nth(1)
         .map(|p| p.split(|c: char| !c.is_ascii_digit()).next().unwrap_or(""))
         .and_then(|digits| digits.parse().ok())
         .unwrap_or_else(|| panic!("no pid in {line:?}"))

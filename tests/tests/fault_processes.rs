@@ -9,7 +9,7 @@
 
 use std::cell::Cell;
 use std::rc::Rc;
-use std::time::Duration;
+use std::time::{Duration, Instant};
 
 use flowrt_runtime::bus::Bus;
 use flowrt_runtime::msg::{EventKind, FlowHeader, topic};
@@ -97,6 +97,43 @@ fn kill_mid_run(service: &'static str, test: &'static str, chunks: Chunks) {
 
     let from_line = up.log_len();
     let t0 = up.kill9(service);
+    // A camera is back within about 0.3 s (restart backoff 0.2 s, a synthetic camera starts
+    // fast); when its last frames and the chunk in hand bridge that gap the arm rides through
+    // without starving, which is as safe. That case is checked (restart reported, motion on
+    // fresh chunks, no starvation) and recorded as such; every other path must starve.
+    if service == "camera" {
+        let deadline = Instant::now() + Duration::from_secs(20);
+        loop {
+            up.run_for(Duration::from_millis(200), scripted.as_mut());
+            if first_after(&up, t0, EventKind::Starved).is_some() {
+                break;
+            }
+            if up.restarted_since(service, from_line)
+                && Instant::now() + Duration::from_secs(17) > deadline
+            {
+                let t = now_ns();
+                up.run_for(Duration::from_secs(1), scripted.as_mut());
+                if first_after(&up, t0, EventKind::Starved).is_some() {
+                    break;
+                }
+                assert!(
+                    moving_after(&up, t),
+                    "the arm stopped moving after the camera restart"
+                );
+                println!("{service}: rode through its restart without starving");
+                Reaction::new(service_fault(service), test)
+                    .detail("rode through: the restarted camera was back before the chunks ran out")
+                    .append();
+                assert!(up.stop().success(), "flowrt up failed; log:\n{}", up.log());
+                return;
+            }
+            assert!(
+                Instant::now() < deadline,
+                "neither starved nor restarted: {:?}",
+                up.kinds()
+            );
+        }
+    }
     up.until(Duration::from_secs(20), "starved", scripted.as_mut(), |o| {
         first_after(o, t0, EventKind::Starved).is_some()
     });
