@@ -140,16 +140,7 @@ mod tests {
             // candle's forward is right for a contiguous kernel.
             let theirs = x.conv1d(&kernel, padding, stride, 1, 1).unwrap();
             assert_eq!(ours.dims(), theirs.dims(), "k {k} p {padding} s {stride}");
-            let diff: f64 = (&ours - &theirs)
-                .unwrap()
-                .abs()
-                .unwrap()
-                .flatten_all()
-                .unwrap()
-                .max(0)
-                .unwrap()
-                .to_scalar()
-                .unwrap();
+            let diff = crate::max_abs_diff(&ours, &theirs);
             assert!(
                 diff < 1e-9,
                 "k {k} p {padding} s {stride}: forward off by {diff}"

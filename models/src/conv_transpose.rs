@@ -111,16 +111,7 @@ mod tests {
                 .broadcast_add(&bias.reshape((1, 5, 1)).unwrap())
                 .unwrap();
             assert_eq!(ours.dims(), theirs.dims());
-            let err: f32 = (&ours - &theirs)
-                .unwrap()
-                .abs()
-                .unwrap()
-                .flatten_all()
-                .unwrap()
-                .max(0)
-                .unwrap()
-                .to_scalar()
-                .unwrap();
+            let err = crate::max_abs_diff(&ours, &theirs);
             assert!(err < 1e-4, "k {k} stride {stride}: max error {err}");
             let grads = ours.sqr().unwrap().sum_all().unwrap().backward().unwrap();
             assert!(grads.get(x.as_tensor()).is_some());

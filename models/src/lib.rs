@@ -41,3 +41,17 @@ pub mod scheduler;
 pub mod unet1d;
 pub mod vit_block;
 pub mod weights;
+
+/// The largest absolute difference between two tensors of the same shape, for unit tests.
+#[cfg(test)]
+pub(crate) fn max_abs_diff(a: &candle_core::Tensor, b: &candle_core::Tensor) -> f64 {
+    (a - b)
+        .and_then(|d| {
+            d.abs()?
+                .flatten_all()?
+                .max(0)?
+                .to_dtype(candle_core::DType::F64)
+        })
+        .and_then(|m| m.to_scalar::<f64>())
+        .expect("tensors of the same shape")
+}

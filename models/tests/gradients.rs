@@ -23,6 +23,17 @@ fn grad_norm(grads: &candle_core::backprop::GradStore, t: &Tensor) -> f64 {
     })
 }
 
+/// AdamW at lr 1e-3 over every variable of `vars`.
+fn adamw(vars: &TrainableVars) -> candle_nn::AdamW {
+    use candle_nn::Optimizer;
+    let params = vars.vars().into_iter().map(|(_, v)| v).collect();
+    let lr = candle_nn::ParamsAdamW {
+        lr: 1e-3,
+        ..Default::default()
+    };
+    candle_nn::AdamW::new(params, lr).unwrap()
+}
+
 #[test]
 fn every_policy_parameter_gets_a_gradient_and_dinov2_none() {
     let dev = Device::Cpu;
@@ -68,7 +79,7 @@ fn every_policy_parameter_gets_a_gradient_and_dinov2_none() {
 
 #[test]
 fn a_few_adamw_steps_lower_the_flow_loss_on_a_fixed_batch() {
-    use candle_nn::{AdamW, Optimizer, ParamsAdamW};
+    use candle_nn::Optimizer;
     let dev = Device::Cpu;
     let mut rng = ChaCha8Rng::seed_from_u64(5);
     let cfg = flow_predictor::Config {
@@ -88,15 +99,7 @@ fn a_few_adamw_steps_lower_the_flow_loss_on_a_fixed_batch() {
         .unwrap()
         .to_dtype(DType::F32)
         .unwrap();
-    let params = vars.vars().into_iter().map(|(_, v)| v).collect();
-    let mut opt = AdamW::new(
-        params,
-        ParamsAdamW {
-            lr: 1e-3,
-            ..Default::default()
-        },
-    )
-    .unwrap();
+    let mut opt = adamw(&vars);
     let loss = || {
         flow_loss(&model.predict(&frames, &instr).unwrap(), &target, ALPHA)
             .unwrap()
@@ -142,7 +145,7 @@ fn every_predictor_parameter_gets_a_gradient() {
 /// `flowrt_models::conv1d`) the loss stayed above 1.2 after 300 steps, worse than predicting 0.
 #[test]
 fn adamw_teaches_the_unet_to_predict_the_noise_of_one_chunk() {
-    use candle_nn::{AdamW, Optimizer, ParamsAdamW};
+    use candle_nn::Optimizer;
     use flowrt_models::unet1d::{ConditionalUnet1D, Config};
     use rand::Rng;
     let dev = Device::Cpu;
@@ -150,15 +153,7 @@ fn adamw_teaches_the_unet_to_predict_the_noise_of_one_chunk() {
     let vars = TrainableVars::new(0);
     let net =
         ConditionalUnet1D::new(&Config::tiny(7, 16), vars.var_builder(DType::F32, &dev)).unwrap();
-    let params = vars.vars().into_iter().map(|(_, v)| v).collect();
-    let mut opt = AdamW::new(
-        params,
-        ParamsAdamW {
-            lr: 1e-3,
-            ..Default::default()
-        },
-    )
-    .unwrap();
+    let mut opt = adamw(&vars);
     let ddpm = Scheduler::new(&scheduler::Config::ddpm()).unwrap();
     let b = 16;
     let x0 = (randn(&mut rng, (1, 16, 7), &dev).unwrap() * 0.5)
