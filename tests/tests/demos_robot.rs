@@ -87,7 +87,10 @@ fn a_robot_demo_is_recorded_succeeds_and_loads_with_its_actions() {
         planned.len(),
         sent.len()
     );
-    assert!(planned.len() * 3 <= ep.steps.len(), "a chunk on most steps");
+    assert!(
+        planned.len() * 3 <= ep.steps.len(),
+        "chunks on more than a third of the steps"
+    );
     for chunk in &planned {
         let same = |c: &json::ActionChunk| {
             c.actions.len() == chunk.len()

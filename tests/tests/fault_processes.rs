@@ -102,14 +102,14 @@ fn kill_mid_run(service: &'static str, test: &'static str, chunks: Chunks) {
     // without starving, which is as safe. That case is checked (restart reported, motion on
     // fresh chunks, no starvation) and recorded as such; every other path must starve.
     if service == "camera" {
-        let deadline = Instant::now() + Duration::from_secs(20);
+        let killed = Instant::now();
         loop {
             up.run_for(Duration::from_millis(200), scripted.as_mut());
             if first_after(&up, t0, EventKind::Starved).is_some() {
                 break;
             }
-            if up.restarted_since(service, from_line)
-                && Instant::now() + Duration::from_secs(17) > deadline
+            // Three seconds after the kill, restarted and never starved: riding through.
+            if up.restarted_since(service, from_line) && killed.elapsed() >= Duration::from_secs(3)
             {
                 let t = now_ns();
                 up.run_for(Duration::from_secs(1), scripted.as_mut());
@@ -128,7 +128,7 @@ fn kill_mid_run(service: &'static str, test: &'static str, chunks: Chunks) {
                 return;
             }
             assert!(
-                Instant::now() < deadline,
+                killed.elapsed() < Duration::from_secs(20),
                 "neither starved nor restarted: {:?}",
                 up.kinds()
             );

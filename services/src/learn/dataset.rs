@@ -244,12 +244,17 @@ fn clock_offset(states: &[(u64, json::RobotState)]) -> Option<i128> {
         .min()
 }
 
+/// Monotonic `t_ns` on the Unix axis of the recording's clock `offset`.
+fn unix_ns(t_ns: u64, offset: i128) -> u64 {
+    (i128::from(t_ns) + offset).max(0) as u64
+}
+
 /// The robot states as the servo published them, `host_ns` moved onto the Unix axis.
 fn history(states: &[(u64, json::RobotState)], offset: i128) -> StateHistory {
     let mut h = StateHistory::new(states.len());
     for (_, s) in states {
         h.push(&msg::RobotState {
-            host_ns: (i128::from(s.host_ns) + offset).max(0) as u64,
+            host_ns: unix_ns(s.host_ns, offset),
             tcp_pose: s.tcp_pose,
             gripper_width_m: s.gripper_width_m,
             ..msg::RobotState::default()
@@ -261,7 +266,7 @@ fn history(states: &[(u64, json::RobotState)], offset: i128) -> StateHistory {
 /// The span of the robot's motion: from the first to the last state executing an action.
 fn motion_span(states: &[(u64, json::RobotState)], h_offset: i128) -> Option<(u64, u64)> {
     let moving = states.iter().filter(|(_, s)| s.action_index.is_some());
-    let t = |s: &json::RobotState| (i128::from(s.host_ns) + h_offset).max(0) as u64;
+    let t = |s: &json::RobotState| unix_ns(s.host_ns, h_offset);
     let first = moving.clone().next().map(|(_, s)| t(s))?;
     let last = moving.last().map(|(_, s)| t(s))?;
     Some((first, last))
@@ -457,11 +462,13 @@ pub fn load_episode(meta: EpisodeMeta, options: &LoadOptions) -> Result<Episode,
     }
     // Robot demos: each chunk at the step nearest its t_obs (a later chunk of the same step
     // replaces an earlier one), anchored at the pose of that time.
-    if let (Some(offset), Some(h)) = (offset, &states) {
+    if let (Some(offset), Some(h)) = (offset, &states)
+        && !steps.is_empty()
+    {
         let slack_ns = dt_ns / 2;
         let to = (options.action_frame, options.rotation);
         for (t_obs, actions) in &raw.chunks {
-            let t = (i128::from(*t_obs) + offset).max(0) as u64;
+            let t = unix_ns(*t_obs, offset);
             let k = steps.partition_point(|s| s.t_unix_ns < t);
             let nearest = [k.saturating_sub(1), k.min(steps.len() - 1)]
                 .into_iter()
