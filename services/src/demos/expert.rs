@@ -32,6 +32,10 @@ pub const PUSH_GRIPPER_M: f64 = 0.02;
 const DONE_M: f64 = 0.012;
 /// Leaving the push line by more than this sends the tool back behind the box.
 const LOST_LATERAL_M: f64 = 0.022;
+/// Within this of the goal the push keeps its line instead of re-aiming at the goal every step:
+/// close to the goal a small offset turns the line to it steeply, the tool falls off the box's
+/// face and the expert would go round again.
+const KEEP_LINE_M: f64 = 0.06;
 
 /// What the expert is doing.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -56,6 +60,8 @@ pub struct Expert {
     speed_m_s: f64,
     /// The hand's current waver, m per step.
     jitter: DVec2,
+    /// The push direction kept since the box came within [`KEEP_LINE_M`] of the goal.
+    line: Option<DVec2>,
     /// Actions left of a pause.
     pause_left: usize,
     dt_s: f64,
@@ -100,6 +106,7 @@ impl Expert {
             rng,
             speed_m_s,
             jitter: DVec2::ZERO,
+            line: None,
             pause_left: 0,
             dt_s,
             h_e,
@@ -162,6 +169,7 @@ impl Expert {
             if k + 1 == self.h_e.min(len) {
                 self.phase = sim.phase;
                 self.pause_left = sim.pause_left;
+                self.line = sim.line;
             }
         }
         self.rng = sim.rng;
@@ -173,13 +181,20 @@ impl Expert {
     fn step(&mut self, p: [f64; 3], b: &mut BoxPose) -> [f64; 3] {
         let xy = DVec2::new(p[0], p[1]);
         let to_goal = self.goal - b.xy;
-        let u = to_goal.normalize_or(DVec2::X);
+        if self.phase != Phase::Push {
+            self.line = None;
+        } else if self.line.is_none() && to_goal.length() < KEEP_LINE_M {
+            self.line = Some(to_goal.normalize_or(DVec2::X));
+        }
+        let u = self.line.unwrap_or_else(|| to_goal.normalize_or(DVec2::X));
+        // Along a kept line the box may pass beside the goal: done once level with it.
+        let arrived = to_goal.length() < DONE_M || (self.line.is_some() && to_goal.dot(u) < 0.0);
         let contact = b.contact_m(u);
         let behind = b.xy - u * (contact + STANDOFF_M);
         let rel = xy - b.xy;
         let (along, lateral) = (rel.dot(u), rel.dot(u.perp()));
         self.phase = match self.phase {
-            _ if to_goal.length() < DONE_M => Phase::Done,
+            _ if arrived => Phase::Done,
             Phase::Approach
                 if (xy - behind).length() < 0.006 && (p[2] - TRAVEL_Z_M).abs() < 0.01 =>
             {
@@ -246,7 +261,7 @@ mod tests {
 
     /// Runs the expert against the world with a tool that follows its actions exactly; returns
     /// whether the box reached its goal and after how many seconds.
-    fn rollout(task: u32, seed: u64, scenario: flowrt_world::Scenario) -> (bool, f64) {
+    fn rollout(task: u32, seed: u64, scenario: flowrt_world::Scenario) -> Rollout {
         let small = ViewSize {
             width_px: 32,
             height_px: 24,
@@ -265,16 +280,23 @@ mod tests {
             .step(&TcpPose::pointing_down(tcp), PUSH_GRIPPER_M, 0.02)
             .unwrap();
         let mut expert = Expert::new(task == 1, seed, 0.1, 4);
-        let mut t = 0.0;
+        let (mut t, mut lost) = (0.0, 0);
         while t < 25.0 {
             let state = world_state(&world, 0, (0, 0));
             if state.succeeded() && expert.phase() == Phase::Done {
-                return (true, t);
+                return Rollout {
+                    success: true,
+                    t_s: t,
+                    lost,
+                };
             }
+            let pushing = expert.phase() == Phase::Push;
             // The chunk is anchored at the measured pose; the arm follows its waypoints with a
             // lag, as the servo's jerk-limited tracking does.
             let mut waypoint = tcp;
-            for a in &expert.plan(tcp, &state, 16)[..4] {
+            let plan = expert.plan(tcp, &state, 16);
+            lost += usize::from(pushing && expert.phase() == Phase::Approach);
+            for a in &plan[..4] {
                 waypoint = [0, 1, 2].map(|j| waypoint[j] + a[j]);
                 let from = tcp;
                 let to = [0, 1, 2].map(|j| from[j] + (waypoint[j] - from[j]) * 0.6);
@@ -287,18 +309,39 @@ mod tests {
                 t += 0.1;
             }
         }
-        (world.success(), t)
+        Rollout {
+            success: world.success(),
+            t_s: t,
+            lost,
+        }
+    }
+
+    /// How a rollout ended, and how often the expert lost the box while pushing.
+    #[derive(Debug)]
+    struct Rollout {
+        success: bool,
+        t_s: f64,
+        lost: usize,
     }
 
     #[test]
     fn the_expert_pushes_the_box_to_its_goal_in_tasks_1_and_3() {
         for scenario in [flowrt_world::Scenario::Seen, flowrt_world::Scenario::Unseen] {
             for task in [1, 3] {
-                let runs: Vec<(bool, f64)> = (0..12).map(|s| rollout(task, s, scenario)).collect();
-                let ok = runs.iter().filter(|r| r.0).count();
-                let mean_s = runs.iter().map(|r| r.1).sum::<f64>() / runs.len() as f64;
-                eprintln!("task {task} {scenario:?}: {ok}/12 in {mean_s:.1} s on average {runs:?}");
+                let runs: Vec<Rollout> = (0..12).map(|s| rollout(task, s, scenario)).collect();
+                let ok = runs.iter().filter(|r| r.success).count();
+                let mean_s = runs.iter().map(|r| r.t_s).sum::<f64>() / runs.len() as f64;
+                let lost: usize = runs.iter().map(|r| r.lost).sum();
+                eprintln!(
+                    "task {task} {scenario:?}: {ok}/12 in {mean_s:.1} s on average, lost the box \
+                     {lost} times {runs:?}"
+                );
                 assert!(ok >= 11, "task {task} {scenario:?}: {runs:?}");
+                // Re-aiming at the goal every step close to it lost the box 6-10 times here.
+                assert!(
+                    lost <= 2,
+                    "task {task} {scenario:?}: lost the box {lost} times"
+                );
             }
         }
     }
