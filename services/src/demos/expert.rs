@@ -1,6 +1,6 @@
 //! The scripted pushing expert of the robot demos: from the world's ground truth and the TCP it
 //! plans a chunk of base-frame delta actions that bring the tool behind the black box, lower it
-//! and push the box along the line to its goal, re-aiming every chunk.
+//! and push it square to a face: across onto the goal's line, then along it to the goal.
 //!
 //! Like a teleoperator it is not perfect: its speed differs per episode, its hand wavers (a
 //! smooth, autoregressive jitter on every step) and now and then it pauses for a moment.
@@ -32,10 +32,39 @@ pub const PUSH_GRIPPER_M: f64 = 0.02;
 const DONE_M: f64 = 0.012;
 /// Leaving the push line by more than this sends the tool back behind the box.
 const LOST_LATERAL_M: f64 = 0.022;
-/// Within this of the goal the push keeps its line instead of re-aiming at the goal every step:
-/// close to the goal a small offset turns the line to it steeply, the tool falls off the box's
-/// face and the expert would go round again.
-const KEEP_LINE_M: f64 = 0.06;
+/// The tool this far past the box's face has slipped by it. Generous: the box's pose comes from
+/// the last camera frame, up to a few action steps older than the measured TCP, so a tool pushing
+/// at speed seems to sink a centimetre or more into the face.
+const PAST_FACE_M: f64 = 0.025;
+/// Longest step of an action, clear of the servo's default `max_step_m` (3 cm).
+const MAX_STEP_M: f64 = 0.025;
+/// A box further than this across the table from its goal's line is first pushed across to it.
+const ACROSS_M: f64 = 0.012;
+/// A push across ends this close to the goal's line.
+const ACROSS_DONE_M: f64 = 0.003;
+
+/// Which way the box is pushed. Both goals lie on a line along the table's x axis, and the box
+/// must be pushed square to a face: pushed at an angle it slips sideways along the fingers, so a
+/// push aimed straight at the goal arrived beside it, the line to the goal turned steeply at the
+/// end, the tool fell off the face and the expert went round again (31 times in 48 rollouts).
+/// Each holds its direction, +1 or -1, fixed for the push: re-aimed at the goal, a box pushed
+/// past it would turn the push around.
+#[derive(Debug, Clone, Copy, PartialEq)]
+enum Leg {
+    /// Along y, onto the goal's line.
+    Across(f64),
+    /// Along x, to the goal.
+    Along(f64),
+}
+
+impl Leg {
+    fn direction(self) -> DVec2 {
+        match self {
+            Leg::Across(sign) => DVec2::new(0.0, sign),
+            Leg::Along(sign) => DVec2::new(sign, 0.0),
+        }
+    }
+}
 
 /// What the expert is doing.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -60,8 +89,8 @@ pub struct Expert {
     speed_m_s: f64,
     /// The hand's current waver, m per step.
     jitter: DVec2,
-    /// The push direction kept since the box came within [`KEEP_LINE_M`] of the goal.
-    line: Option<DVec2>,
+    /// The way the current (or next) push goes; chosen while approaching.
+    leg: Leg,
     /// Actions left of a pause.
     pause_left: usize,
     dt_s: f64,
@@ -106,7 +135,7 @@ impl Expert {
             rng,
             speed_m_s,
             jitter: DVec2::ZERO,
-            line: None,
+            leg: Leg::Along(1.0),
             pause_left: 0,
             dt_s,
             h_e,
@@ -137,8 +166,10 @@ impl Expert {
         let real_to_goal = (self.goal - b.xy).length();
         if black.on_table == 0 {
             self.phase = Phase::Done;
-        } else if self.phase == Phase::Done && real_to_goal > DONE_M + 0.008 {
-            // The plan thought the box arrived; it stopped short: push again.
+        } else if self.phase == Phase::Done
+            && real_to_goal > f64::from(table::SUCCESS_RADIUS_M) - 0.005
+        {
+            // The plan thought the box arrived; it stopped short of success: push again.
             self.phase = Phase::Approach;
         }
         // A pause now and then, decided once per plan: the first actions stand still.
@@ -169,7 +200,7 @@ impl Expert {
             if k + 1 == self.h_e.min(len) {
                 self.phase = sim.phase;
                 self.pause_left = sim.pause_left;
-                self.line = sim.line;
+                self.leg = sim.leg;
             }
         }
         self.rng = sim.rng;
@@ -181,27 +212,44 @@ impl Expert {
     fn step(&mut self, p: [f64; 3], b: &mut BoxPose) -> [f64; 3] {
         let xy = DVec2::new(p[0], p[1]);
         let to_goal = self.goal - b.xy;
-        if self.phase != Phase::Push {
-            self.line = None;
-        } else if self.line.is_none() && to_goal.length() < KEEP_LINE_M {
-            self.line = Some(to_goal.normalize_or(DVec2::X));
+        if self.phase == Phase::Approach {
+            self.leg = if to_goal.y.abs() > ACROSS_M {
+                Leg::Across(to_goal.y.signum())
+            } else {
+                Leg::Along(to_goal.x.signum())
+            };
         }
-        let u = self.line.unwrap_or_else(|| to_goal.normalize_or(DVec2::X));
-        // Along a kept line the box may pass beside the goal: done once level with it.
-        let arrived = to_goal.length() < DONE_M || (self.line.is_some() && to_goal.dot(u) < 0.0);
+        let u = self.leg.direction();
+        let across = matches!(self.leg, Leg::Across(_));
+        // Pushed along x the box may pass beside the goal: done once level with it.
+        let arrived = to_goal.length() < DONE_M || (!across && to_goal.dot(u) < 0.0);
+        let across_done = across && to_goal.dot(u) < ACROSS_DONE_M;
         let contact = b.contact_m(u);
         let behind = b.xy - u * (contact + STANDOFF_M);
         let rel = xy - b.xy;
         let (along, lateral) = (rel.dot(u), rel.dot(u.perp()));
         self.phase = match self.phase {
             _ if arrived => Phase::Done,
+            // Still low behind the face it is to push (the arm trails its plan, and a plan that
+            // thought the box had arrived ends the push early): push on without going round.
+            Phase::Approach
+                if p[2] < PUSH_Z_M + 0.006
+                    && lateral.abs() < LOST_LATERAL_M * 0.5
+                    && (-(contact + STANDOFF_M)..-contact + 0.005).contains(&along) =>
+            {
+                Phase::Push
+            }
             Phase::Approach
                 if (xy - behind).length() < 0.006 && (p[2] - TRAVEL_Z_M).abs() < 0.01 =>
             {
                 Phase::Descend
             }
             Phase::Descend if p[2] < PUSH_Z_M + 0.004 => Phase::Push,
-            Phase::Push if lateral.abs() > LOST_LATERAL_M || along > -contact + 0.01 => {
+            Phase::Push
+                if across_done
+                    || lateral.abs() > LOST_LATERAL_M
+                    || along > -contact + PAST_FACE_M =>
+            {
                 Phase::Approach
             }
             phase => phase,
@@ -221,7 +269,11 @@ impl Expert {
             Phase::Descend => (behind, PUSH_Z_M, v * 0.7),
             Phase::Push => {
                 // Into the box's face behind its centre, towards the goal; slower near it.
-                let remaining = to_goal.length() - DONE_M * 0.5;
+                let remaining = if across {
+                    to_goal.dot(u)
+                } else {
+                    to_goal.length() - DONE_M * 0.5
+                };
                 let s = (v * 0.8).min(remaining.max(0.002));
                 (b.xy - u * (contact - s), PUSH_Z_M, s * 1.5)
             }
@@ -235,7 +287,13 @@ impl Expert {
         if self.phase != Phase::Done {
             d += self.jitter;
         }
-        let dz = (z - p[2]).clamp(-1.5 * v, 1.5 * v);
+        let mut dz = (z - p[2]).clamp(-1.5 * v, 1.5 * v);
+        // The servo rejects a chunk with a step over `servo.max_step_m` (3 cm by default).
+        let length = d.length().hypot(dz);
+        if length > MAX_STEP_M {
+            d *= MAX_STEP_M / length;
+            dz *= MAX_STEP_M / length;
+        }
         let next = [p[0] + d.x, p[1] + d.y, (p[2] + dz).max(0.006)];
         if self.phase == Phase::Push {
             // The box moves with the tool once touched.
@@ -280,22 +338,22 @@ mod tests {
             .step(&TcpPose::pointing_down(tcp), PUSH_GRIPPER_M, 0.02)
             .unwrap();
         let mut expert = Expert::new(task == 1, seed, 0.1, 4);
-        let (mut t, mut lost) = (0.0, 0);
+        let start = world_state(&world, 0, (0, 0)).objects()[0];
+        // One push along, after one across where the box starts off the goal's line.
+        let legs = 1 + usize::from((expert.goal.y - start.y_m).abs() > ACROSS_M);
+        let (mut t, mut pushes) = (0.0, 0);
+        let lowered = |e: &Expert| matches!(e.phase(), Phase::Descend | Phase::Push);
         while t < 25.0 {
             let state = world_state(&world, 0, (0, 0));
             if state.succeeded() && expert.phase() == Phase::Done {
-                return Rollout {
-                    success: true,
-                    t_s: t,
-                    lost,
-                };
+                break;
             }
-            let pushing = expert.phase() == Phase::Push;
+            let was_lowered = lowered(&expert);
             // The chunk is anchored at the measured pose; the arm follows its waypoints with a
             // lag, as the servo's jerk-limited tracking does.
             let mut waypoint = tcp;
             let plan = expert.plan(tcp, &state, 16);
-            lost += usize::from(pushing && expert.phase() == Phase::Approach);
+            pushes += usize::from(!was_lowered && lowered(&expert));
             for a in &plan[..4] {
                 waypoint = [0, 1, 2].map(|j| waypoint[j] + a[j]);
                 let from = tcp;
@@ -312,11 +370,11 @@ mod tests {
         Rollout {
             success: world.success(),
             t_s: t,
-            lost,
+            lost: pushes.saturating_sub(legs),
         }
     }
 
-    /// How a rollout ended, and how often the expert lost the box while pushing.
+    /// How a rollout ended, and how often the expert went round the box again beyond its legs.
     #[derive(Debug)]
     struct Rollout {
         success: bool,
@@ -337,7 +395,7 @@ mod tests {
                      {lost} times {runs:?}"
                 );
                 assert!(ok >= 11, "task {task} {scenario:?}: {runs:?}");
-                // Re-aiming at the goal every step close to it lost the box 6-10 times here.
+                // Pushed straight at the goal, re-aimed every step, the box was lost 6-10 times here.
                 assert!(
                     lost <= 2,
                     "task {task} {scenario:?}: lost the box {lost} times"
