@@ -50,6 +50,11 @@ impl Service {
         service
     }
 
+    /// The service's process id.
+    pub fn pid(&self) -> u32 {
+        self.child.0.id()
+    }
+
     /// What the service logged so far.
     pub fn log(&self) -> String {
         std::fs::read_to_string(&self.stderr).unwrap_or_default()

@@ -77,6 +77,11 @@ impl Ursim {
         }
     }
 
+    /// The simulator's process id.
+    pub fn pid(&self) -> u32 {
+        self._child.0.id()
+    }
+
     /// Sends one fault-injection command and returns the answer line.
     pub fn control(&self, command: &str) -> String {
         let mut stream = TcpStream::connect(self.control).expect("the control channel accepts");

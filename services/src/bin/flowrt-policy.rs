@@ -10,7 +10,7 @@ use flowrt_services::policy::model::PolicyModel;
 use flowrt_services::policy::service;
 
 fn main() -> Result<()> {
-    let cfg = lifecycle::configure()?;
+    let cfg = lifecycle::configure("policy", |rt| &rt.policy)?;
     let model = PolicyModel::configure(&cfg).context("setting up the policy ([policy])")?;
     let summary = service::run(&cfg, model).context("flowrt-policy on the bus")?;
     tracing::info!(%summary, "stopped");

@@ -9,7 +9,7 @@ use flowrt_services::predictor::model::FlowModel;
 use flowrt_services::predictor::service;
 
 fn main() -> Result<()> {
-    let cfg = lifecycle::configure()?;
+    let cfg = lifecycle::configure("predictor", |rt| &rt.predictor)?;
     let model =
         FlowModel::configure(&cfg).context("setting up the flow predictor ([predictor])")?;
     let summary = service::run(&cfg, model).context("flowrt-predictor on the bus")?;

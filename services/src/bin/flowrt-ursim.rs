@@ -228,6 +228,12 @@ fn main() -> Result<()> {
         frozen: cli.freeze,
         refuse: cli.refuse_connections,
     };
+    // Before the clock and server threads exist, so they inherit it: a controller runs on its own
+    // hardware, and the simulated one must not be starved by the models on a shared machine.
+    let rt = flowrt_runtime::rt::apply(&config.rt.ursim).context("[rt.ursim]")?;
+    for warning in &rt.warnings {
+        tracing::warn!("[rt.ursim] not applied: {warning}");
+    }
     let (sim, running) = sim::start(host, &ports, cfg, faults)?;
     let script: Vec<String> = running.script.iter().map(ToString::to_string).collect();
     let mut ready = format!(

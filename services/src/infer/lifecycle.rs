@@ -23,11 +23,20 @@ pub enum StartError {
     Config(#[from] rt_config::ConfigErrors),
     #[error(transparent)]
     Signal(#[from] SignalError),
+    #[error("[rt.{section}]: {source}")]
+    Rt {
+        section: &'static str,
+        source: flowrt_runtime::rt::RtError,
+    },
 }
 
 /// Logs to stderr (`RUST_LOG` filters, default info), routes SIGTERM/SIGINT to
-/// [`shutdown::requested`], and loads the config named by `--config`.
-pub fn configure() -> Result<rt_config::Config, StartError> {
+/// [`shutdown::requested`], loads the config named by `--config` and applies the service's
+/// `[rt.<section>]` before any model thread exists, so those threads inherit it.
+pub fn configure(
+    section: &'static str,
+    rt: fn(&rt_config::Rt) -> &rt_config::RtService,
+) -> Result<rt_config::Config, StartError> {
     tracing_subscriber::fmt()
         .with_writer(std::io::stderr)
         .with_env_filter(
@@ -36,7 +45,13 @@ pub fn configure() -> Result<rt_config::Config, StartError> {
         .init();
     let cli = Cli::parse();
     shutdown::install()?;
-    Ok(rt_config::Config::load(cli.config.as_deref())?)
+    let cfg = rt_config::Config::load(cli.config.as_deref())?;
+    let report = flowrt_runtime::rt::apply(rt(&cfg.rt))
+        .map_err(|source| StartError::Rt { section, source })?;
+    for warning in &report.warnings {
+        tracing::warn!("[rt.{section}] not applied: {warning}");
+    }
+    Ok(cfg)
 }
 
 /// The one place a service says it is ready, after its model is warmed up and its ports are
