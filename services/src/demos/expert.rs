@@ -24,7 +24,7 @@ const PUSH_Z_M: f64 = 0.012;
 /// Height at which the tool travels to the box, above every object.
 const TRAVEL_Z_M: f64 = 0.07;
 /// How far behind the box's face the tool lowers itself.
-const STANDOFF_M: f64 = 0.035;
+const STANDOFF_M: f64 = 0.045;
 /// Gripper opening while pushing: both fingers on the box's 6 cm face, a two-point pusher that
 /// keeps the box from turning.
 pub const PUSH_GRIPPER_M: f64 = 0.02;
@@ -176,6 +176,12 @@ impl Expert {
         if self.pause_left == 0 && self.phase != Phase::Done && self.rng.random_bool(0.06) {
             self.pause_left = self.rng.random_range(3..9);
         }
+        // The arm trails its plan by a few centimetres: a push planned from where the plan
+        // thinks the tool is would start with the tool still above the box's top, and ride onto
+        // it. The measured tool must be down first.
+        if self.phase == Phase::Push && tcp_m[2] > PUSH_Z_M + 0.01 {
+            self.phase = Phase::Descend;
+        }
         let mut p = tcp_m;
         let mut actions = Vec::with_capacity(len);
         let mut sim = self.clone();
@@ -287,7 +293,13 @@ impl Expert {
         if self.phase != Phase::Done {
             d += self.jitter;
         }
-        let mut dz = (z - p[2]).clamp(-1.5 * v, 1.5 * v);
+        // Lowered slowly onto the table, so the arm keeps up (see `plan`).
+        let dz_max = if self.phase == Phase::Descend {
+            0.6 * v
+        } else {
+            1.5 * v
+        };
+        let mut dz = (z - p[2]).clamp(-dz_max, dz_max);
         // The servo rejects a chunk with a step over `servo.max_step_m` (3 cm by default).
         let length = d.length().hypot(dz);
         if length > MAX_STEP_M {
