@@ -1,5 +1,5 @@
 //! `flowrt up` as a user runs it: on the embedded default deployment it starts the whole loop
-//! (simulator, servo, camera, predictor, policy, recorder), executes chunks of the random-weight
+//! (simulator, servo, camera, predictor, policy, recorder), executes chunks of the shipped task-1
 //! policy with none rejected and exits 0 after `--seconds`; the recording of that run holds every
 //! topic and `flowrt episode metrics` reads jerkiness and cadence from it. A child killed mid-run is
 //! restarted (and reported) while the run still ends cleanly.
@@ -97,6 +97,11 @@ fn the_default_deployment_executes_chunks_rejects_none_and_records_every_topic()
     assert_eq!(number_after(&last, "rejected"), 0, "{last}");
     assert!(
         last.contains("inference p50 predictor ") && !last.contains("policy - ms"),
+        "{last}"
+    );
+    // The synthetic world's progress, from the camera that steps it.
+    assert!(
+        last.contains(" m from its goal") || last.ends_with(" | task done"),
         "{last}"
     );
 

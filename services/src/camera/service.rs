@@ -180,17 +180,26 @@ fn ready(health: &Health) {
     let _ = out.flush();
 }
 
-fn status(stats: &Stats, views: &[View; 2]) -> String {
+fn status(stats: &Stats, views: &[View; 2], world: Option<&WorldState>) -> String {
     let stalled: Vec<&str> = views
         .iter()
         .filter(|v| v.stall.is_stalled())
         .map(|v| v.name)
         .collect();
-    if stalled.is_empty() {
+    let mut line = if stalled.is_empty() {
         format!("ok {stats}")
     } else {
         format!("STALLED {} {stats}", stalled.join(","))
+    };
+    // How far the task is from done, for `flowrt up`'s status line.
+    if let Some(w) = world {
+        line += &format!(
+            " goal_m={:.3} success={}",
+            w.distance_to_goal_m,
+            u8::from(w.succeeded())
+        );
     }
+    line
 }
 
 /// Runs until SIGTERM or SIGINT; returns the counters.
@@ -275,13 +284,16 @@ pub fn run(cfg: &rt_config::Config) -> Result<Stats, CameraError> {
                 stats.masks += 1;
             }
         }
-        if let (Some(world), Some(truth)) = (&world, &truth) {
-            truth.send(world.borrow().state(agent_capture_ns.unwrap_or(0)))?;
+        let state = world
+            .as_ref()
+            .map(|w| w.borrow().state(agent_capture_ns.unwrap_or(0)));
+        if let (Some(state), Some(truth)) = (state, &truth) {
+            truth.send(state)?;
         }
         [stats.agent, stats.hand] = [views[0].stats, views[1].stats];
         health.watchdog();
         if ticks.is_multiple_of(fps) {
-            health.status(&status(&stats, &views));
+            health.status(&status(&stats, &views, state.as_ref()));
         }
     }
     health.stopping();

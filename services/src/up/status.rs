@@ -48,6 +48,15 @@ pub fn line(elapsed_s: f64, services: &[ServiceStatus<'_>]) -> String {
         dropped,
         get(of("recorder"), "lost"),
     );
+    // The synthetic world's progress: what `flowrt up` on the default is for.
+    match (
+        field(of("camera"), "goal_m"),
+        field(of("camera"), "success"),
+    ) {
+        (_, Some("1")) => line.push_str(" | task done"),
+        (Some(m), _) => line.push_str(&format!(" | box {m} m from its goal")),
+        _ => {}
+    }
     // The recorder's STATUS starts with STOPPED after a write error (a full disk); its log says why.
     if of("recorder").is_some_and(|s| s.starts_with("STOPPED")) {
         line.push_str(", recording STOPPED (see flowrt-recorder's error)");
@@ -111,6 +120,22 @@ mod tests {
             line.ends_with("recorder lost 0, recording STOPPED (see flowrt-recorder's error)"),
             "{line}"
         );
+    }
+
+    #[test]
+    fn the_synthetic_worlds_progress_is_shown() {
+        let camera =
+            |tail: &str| format!("ok agent_frames=90 agent_dropped=0 hand_dropped=0 {tail}");
+        let pushing = line(5.0, &[up("camera", &camera("goal_m=0.214 success=0"))]);
+        assert!(
+            pushing.ends_with(" | box 0.214 m from its goal"),
+            "{pushing}"
+        );
+        let done = line(9.0, &[up("camera", &camera("goal_m=0.021 success=1"))]);
+        assert!(done.ends_with(" | task done"), "{done}");
+        // A real camera has no world.
+        let real = line(9.0, &[up("camera", &camera(""))]);
+        assert!(!real.contains("goal") && !real.contains("task"), "{real}");
     }
 
     #[test]
