@@ -50,17 +50,14 @@ pub struct Rt {
 impl Section for Rt {
     fn read(r: &mut Reader<'_>) -> Self {
         // The servo is the one hard-real-time process: it refuses to run without its guarantees
-        // unless told otherwise. The others run best-effort by default, but for the simulated
-        // controller: a real one has its own hardware, and flowrt-ursim starved by the models
-        // on a 2-core machine stopped streaming for 100-200 ms, which the servo's watchdog
-        // rightly called a lost link.
+        // unless told otherwise. The others run best-effort by default.
         Self {
             servo: r.section_with("servo", |r| RtService::read(r, 80, true, true)),
             camera: r.section_with("camera", |r| RtService::read(r, 50, false, false)),
             predictor: r.section_with("predictor", |r| RtService::read(r, 0, false, false)),
             policy: r.section_with("policy", |r| RtService::read(r, 0, false, false)),
             recorder: r.section_with("recorder", |r| RtService::read(r, 0, false, false)),
-            ursim: r.section_with("ursim", |r| RtService::read(r, 70, false, false)),
+            ursim: r.section_with("ursim", |r| RtService::read(r, 0, false, false)),
         }
     }
 }

@@ -1,9 +1,6 @@
 //! Each service applies its own `[rt.<service>]` before its worker threads exist, so they inherit
-//! it; flowrt-ursim runs on SCHED_FIFO 70 by default (a controller has its own hardware, and a
-//! simulated one starved by the models stalls the servo's link). Where this machine does not
-//! permit SCHED_FIFO, the service must say so in its log instead.
-
-use std::path::Path;
+//! it (flowrt-ursim, flowrt-predictor and flowrt-policy read theirs but never applied it). Where
+//! this machine does not permit SCHED_FIFO, the service must say so in its log instead.
 
 use flowrt_tests::service::Service;
 use flowrt_tests::unique_namespace;
@@ -37,9 +34,18 @@ fn fifo_permitted() -> bool {
     .unwrap_or(false)
 }
 
+/// A config file holding `text`, in `dir`.
+fn config(dir: &tempfile::TempDir, text: &str) -> std::path::PathBuf {
+    let path = dir.path().join("flowrt.toml");
+    std::fs::write(&path, text).unwrap();
+    path
+}
+
 #[test]
-fn the_simulated_controller_runs_its_clock_on_sched_fifo_by_default() {
-    let sim = Ursim::start(&[]);
+fn the_simulated_controller_runs_its_clock_as_rt_ursim_says() {
+    let dir = tempfile::tempdir().unwrap();
+    let path = config(&dir, "[rt.ursim]\npriority = 70\nrequired = false\n");
+    let sim = Ursim::start(&["--config", path.to_str().unwrap()]);
     let threads = threads(sim.pid());
     let clock = threads
         .iter()
@@ -60,13 +66,11 @@ fn the_simulated_controller_runs_its_clock_on_sched_fifo_by_default() {
 #[test]
 fn the_predictor_applies_its_rt_section_or_says_why_not() {
     let dir = tempfile::tempdir().unwrap();
-    let config = dir.path().join("flowrt.toml");
     let toml = format!(
         "[bus]\nnamespace = \"{}\"\n\n[rt.predictor]\npriority = 7\nrequired = false\n",
         unique_namespace("rt_sections")
     );
-    std::fs::write(&config, toml).unwrap();
-    let predictor = Service::start("flowrt-predictor", Path::new(&config));
+    let predictor = Service::start("flowrt-predictor", &config(&dir, &toml));
     let threads = threads(predictor.pid());
     if fifo_permitted() {
         // The main thread and every thread it started after (the model's) inherit it.

@@ -228,8 +228,7 @@ fn main() -> Result<()> {
         frozen: cli.freeze,
         refuse: cli.refuse_connections,
     };
-    // Before the clock and server threads exist, so they inherit it: a controller runs on its own
-    // hardware, and the simulated one must not be starved by the models on a shared machine.
+    // Before the clock and server threads exist, so they inherit it.
     let rt = flowrt_runtime::rt::apply(&config.rt.ursim).context("[rt.ursim]")?;
     for warning in &rt.warnings {
         tracing::warn!("[rt.ursim] not applied: {warning}");
