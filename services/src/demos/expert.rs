@@ -46,7 +46,8 @@ const ACROSS_DONE_M: f64 = 0.003;
 /// Which way the box is pushed. Both goals lie on a line along the table's x axis, and the box
 /// must be pushed square to a face: pushed at an angle it slips sideways along the fingers, so a
 /// push aimed straight at the goal arrived beside it, the line to the goal turned steeply at the
-/// end, the tool fell off the face and the expert went round again (31 times in 48 rollouts).
+/// end, the tool fell off the face and the expert went round again (13 times in 48 rollouts of
+/// the test below, against once).
 /// Each holds its direction, +1 or -1, fixed for the push: re-aimed at the goal, a box pushed
 /// past it would turn the push around.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -329,8 +330,8 @@ mod tests {
     use crate::camera::synthetic::world_state;
     use flowrt_world::{TcpPose, ViewSize, World, WorldConfig};
 
-    /// Runs the expert against the world with a tool that follows its actions exactly; returns
-    /// whether the box reached its goal and after how many seconds.
+    /// Runs the expert against the world with a tool that follows its actions with a lag; returns
+    /// whether the box reached its goal, after how many seconds, and how often it was lost.
     fn rollout(task: u32, seed: u64, scenario: flowrt_world::Scenario) -> Rollout {
         let small = ViewSize {
             width_px: 32,
@@ -350,22 +351,28 @@ mod tests {
             .step(&TcpPose::pointing_down(tcp), PUSH_GRIPPER_M, 0.02)
             .unwrap();
         let mut expert = Expert::new(task == 1, seed, 0.1, 4);
-        let start = world_state(&world, 0, (0, 0)).objects()[0];
-        // One push along, after one across where the box starts off the goal's line.
-        let legs = 1 + usize::from((expert.goal.y - start.y_m).abs() > ACROSS_M);
-        let (mut t, mut pushes) = (0.0, 0);
+        // A push that carried the box along the table and ended short of the goal lost it (a push
+        // across onto the goal's line barely moves the box in x and ends there by plan).
+        let (mut t, mut lost, mut push_from_x) = (0.0, 0, None);
         let lowered = |e: &Expert| matches!(e.phase(), Phase::Descend | Phase::Push);
         while t < 25.0 {
             let state = world_state(&world, 0, (0, 0));
             if state.succeeded() && expert.phase() == Phase::Done {
                 break;
             }
-            let was_lowered = lowered(&expert);
+            let box_x = state.objects()[0].x_m;
+            match (lowered(&expert), push_from_x) {
+                (true, None) => push_from_x = Some(box_x),
+                (false, Some(from_x)) => {
+                    lost += usize::from(!state.succeeded() && (box_x - from_x).abs() > 0.03);
+                    push_from_x = None;
+                }
+                _ => {}
+            }
             // The chunk is anchored at the measured pose; the arm follows its waypoints with a
             // lag, as the servo's jerk-limited tracking does.
             let mut waypoint = tcp;
             let plan = expert.plan(tcp, &state, 16);
-            pushes += usize::from(!was_lowered && lowered(&expert));
             for a in &plan[..4] {
                 waypoint = [0, 1, 2].map(|j| waypoint[j] + a[j]);
                 let from = tcp;
@@ -382,11 +389,11 @@ mod tests {
         Rollout {
             success: world.success(),
             t_s: t,
-            lost: pushes.saturating_sub(legs),
+            lost,
         }
     }
 
-    /// How a rollout ended, and how often the expert went round the box again beyond its legs.
+    /// How a rollout ended, and how often the expert lost the box while pushing it along.
     #[derive(Debug)]
     struct Rollout {
         success: bool,
@@ -407,9 +414,9 @@ mod tests {
                      {lost} times {runs:?}"
                 );
                 assert!(ok >= 11, "task {task} {scenario:?}: {runs:?}");
-                // Pushed straight at the goal, re-aimed every step, the box was lost 6-10 times here.
+                // Pushed straight at the goal, re-aimed every step, the box was lost 2-4 times here.
                 assert!(
-                    lost <= 2,
+                    lost <= 1,
                     "task {task} {scenario:?}: lost the box {lost} times"
                 );
             }
