@@ -6,7 +6,7 @@ use flowrt_tests::service::Service;
 use flowrt_tests::unique_namespace;
 use flowrt_tests::ursim::Ursim;
 
-/// (policy, rt_priority) of every thread of `pid`, by thread name.
+/// (name, policy, rt_priority) of every thread of `pid`.
 fn threads(pid: u32) -> Vec<(String, u32, u32)> {
     let dir = format!("/proc/{pid}/task");
     std::fs::read_dir(&dir)
