@@ -403,13 +403,23 @@ class FlowCnn(nn.Module):
         self.convs = nn.ModuleList(
             [nn.Sequential(nn.Conv2d(a, b, 3, stride=2, padding=1), nn.GroupNorm(n_groups, b), nn.Mish()) for a, b in zip(dims[:-1], dims[1:])]
         )
-        self.proj = nn.Linear(dims[-1], out_dim)
+        self.proj = nn.Linear(2 * dims[-1], out_dim)
 
     def forward(self, flow):
         x = flow
         for conv in self.convs:
             x = conv(x)
-        return self.proj(x.mean((-2, -1)))
+        return self.proj(spatial_soft_argmax(x))
+
+
+def spatial_soft_argmax(x):
+    """Per channel the expected (x, y) in [-1, 1] under its softmax over positions (robomimic's
+    SpatialSoftmax without its keypoint conv), (B, C, H, W) -> (B, 2C)."""
+    b, c, h, w = x.shape
+    p = x.reshape(b, c, h * w).softmax(-1)
+    ys, xs = torch.meshgrid(torch.linspace(-1, 1, h), torch.linspace(-1, 1, w), indexing="ij")
+    coords = torch.stack([xs.reshape(-1), ys.reshape(-1)], -1)
+    return (p @ coords).reshape(b, 2 * c)
 
 
 class MinMax(nn.Module):
