@@ -49,10 +49,15 @@ impl Config {
 
     /// Deterministic DDIM over `steps` of the 100 training steps, clipped, `set_alpha_to_one`.
     pub fn ddim(steps: usize) -> Self {
+        Self::ddim_eta(steps, 0.0)
+    }
+
+    /// [`Config::ddim`] with `eta` times DDPM's posterior noise added at every step.
+    pub fn ddim_eta(steps: usize, eta: f64) -> Self {
         Self {
             num_inference_steps: steps,
             sampler: Sampler::Ddim {
-                eta: 0.0,
+                eta,
                 set_alpha_to_one: true,
             },
             ..Self::ddpm()

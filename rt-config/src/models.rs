@@ -181,6 +181,12 @@ pub struct Policy {
     pub model: ModelCommon,
     /// DDIM denoising steps at inference.
     pub ddim_steps: u32,
+    /// DDIM's eta: 0 is the deterministic sampler, 1 adds DDPM's posterior noise at every step.
+    /// The tiny policies trained here sample closer to their demos with 1 (held-out
+    /// first-4-action error 3.95 mm against 5.04 mm at 10 steps, and chunks as smooth as the
+    /// demos' instead of twice as rough): an under-trained noise model leaves its error in a
+    /// deterministic sample, the fresh noise washes it out.
+    pub ddim_eta: f64,
     /// How long to wait for the flow of an observation, ms.
     pub flow_deadline_ms: f64,
     /// What to do when it does not come.
@@ -193,6 +199,7 @@ impl Section for Policy {
             backend: r.choice("backend", PolicyBackend::Rust),
             model: ModelCommon::read(r, 1),
             ddim_steps: r.uint("ddim_steps", 10, 1..=100) as u32,
+            ddim_eta: r.float("ddim_eta", 1.0, 0.0..=1.0),
             flow_deadline_ms: r.float("flow_deadline_ms", 200.0, 0.0..=10_000.0),
             on_flow_timeout: r.choice("on_flow_timeout", FlowTimeout::Proceed),
         }

@@ -312,6 +312,17 @@ fn policy_backend_defaults_to_rust_and_takes_external() {
 }
 
 #[test]
+fn ddim_eta_defaults_to_stochastic_and_stays_within_0_and_1() {
+    assert_eq!(load("").unwrap().policy.ddim_eta, 1.0);
+    assert_eq!(
+        load("[policy]\nddim_eta = 0.0\n").unwrap().policy.ddim_eta,
+        0.0
+    );
+    let e = errors("[policy]\nddim_eta = 1.5\n");
+    assert_eq!(e.problems[0].key, "policy.ddim_eta");
+}
+
+#[test]
 fn relative_weights_paths_are_relative_to_the_file_that_names_them() {
     let dir = std::env::temp_dir().join(format!("rt-config-weights-{}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();

@@ -118,6 +118,7 @@ fn policy_options(out: &Path, flow: FlowSource, steps: usize) -> policy::Options
         checkpoint_every: 0,
         out: out.to_owned(),
         dinov2: None,
+        sampling: flowrt_models::scheduler::Config::ddim_eta(10, 1.0),
     }
 }
 

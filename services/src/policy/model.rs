@@ -55,13 +55,17 @@ impl PolicyModel {
         model::check_horizon("cadence.h_o", c.h_o, p.model.preset, net_cfg.h_o)?;
         model::check_horizon("cadence.h_f", c.h_f, p.model.preset, net_cfg.flow.h_f)?;
         model::check_horizon("cadence.h_a", c.h_a, p.model.preset, net_cfg.horizon)?;
-        let scheduler =
-            Scheduler::new(&scheduler::Config::ddim(p.ddim_steps as usize)).map_err(|e| {
-                ModelError::Candle {
-                    what: format!("policy.ddim_steps = {}", p.ddim_steps),
-                    source: candle_core::Error::Msg(e.to_string()),
-                }
-            })?;
+        let scheduler = Scheduler::new(&scheduler::Config::ddim_eta(
+            p.ddim_steps as usize,
+            p.ddim_eta,
+        ))
+        .map_err(|e| ModelError::Candle {
+            what: format!(
+                "policy.ddim_steps = {}, ddim_eta = {}",
+                p.ddim_steps, p.ddim_eta
+            ),
+            source: candle_core::Error::Msg(e.to_string()),
+        })?;
         let device = model::device("policy", &p.model)?;
         let random = p.model.random_weights();
         let net = model::build("policy", &p.model, &device, |vb| {

@@ -5,7 +5,7 @@ use std::path::PathBuf;
 
 use candle_core::Device;
 use clap::{Args, ValueEnum};
-use flowrt_models::{flow_predictor, policy as policy_model};
+use flowrt_models::{flow_predictor, policy as policy_model, scheduler};
 use rt_config::Config;
 
 use super::augment::Augment;
@@ -240,6 +240,7 @@ pub fn run_policy(args: &PolicyArgs) -> Result<policy::Report, TrainError> {
         checkpoint_every: c.checkpoint_every,
         out: c.out.clone(),
         dinov2: args.dinov2.clone(),
+        sampling: scheduler::Config::ddim_eta(cfg.policy.ddim_steps as usize, cfg.policy.ddim_eta),
     };
     policy::train(&episodes, &flows, &opts, &dev)
 }

@@ -66,6 +66,8 @@ pub struct Options {
     pub out: PathBuf,
     /// Pretrained DINOv2 weights (official names) for a frozen ViT.
     pub dinov2: Option<PathBuf>,
+    /// How the held-out actions are sampled: the deployment's `[policy] ddim_steps`, `ddim_eta`.
+    pub sampling: scheduler::Config,
 }
 
 /// Held-out numbers: the objective, and the actions DDIM samples against the demo's.
@@ -75,7 +77,7 @@ pub struct HeldOut {
     pub samples: usize,
     /// Eq. 13 on the held-out steps (fixed noise).
     pub diffusion_loss: f64,
-    /// Samples the actions were drawn for (DDIM, 10 steps).
+    /// Samples the actions were drawn for (with [`Options::sampling`]).
     pub sampled: usize,
     /// Mean absolute error of the first h_e = 4 sampled actions, per action dimension (m, rad,
     /// m for the gripper).
@@ -392,7 +394,7 @@ pub fn train(
     } else {
         let ckpt = Checkpoint::from_tensors(&opts.out, tensors);
         let ema_net = ckpt.build(DType::F32, |vb| FlowPolicy::new(cfg, vb))?;
-        Some(evaluate(&ema_net, &data, &held_eps, opts.batch, &ddpm)?)
+        Some(evaluate(&ema_net, &data, &held_eps, opts, &ddpm)?)
     };
     let report = Report {
         run: Run::new(
@@ -488,9 +490,10 @@ fn evaluate(
     net: &FlowPolicy,
     data: &Data,
     held: &[usize],
-    batch: usize,
+    opts: &Options,
     ddpm: &Scheduler,
 ) -> Result<HeldOut, TrainError> {
+    let batch = opts.batch;
     let samples = planned_steps(data.episodes, held);
     let what = || TrainError::candle("evaluating the held-out episodes");
     let mut rng = ChaCha8Rng::seed_from_u64(0);
@@ -503,8 +506,7 @@ fn evaluate(
     }
     let stride = samples.len().div_ceil(64).max(1);
     let picked: Vec<At> = samples.iter().step_by(stride).copied().collect();
-    let ddim = Scheduler::new(&scheduler::Config::ddim(10))
-        .map_err(|e| TrainError::Data(e.to_string()))?;
+    let ddim = Scheduler::new(&opts.sampling).map_err(|e| TrainError::Data(e.to_string()))?;
     let h_e = 4.min(data.cfg.horizon);
     let mut mae = vec![0.0; ACTION_DIM];
     for chunk in picked.chunks(batch.max(1)) {
