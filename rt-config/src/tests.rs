@@ -26,7 +26,12 @@ fn embedded_default_is_valid_and_simulated() {
     );
     assert_eq!(cfg.cadence.mode, Mode::Pipelined);
     assert!(!cfg.rt.servo.required);
-    assert!(cfg.predictor.model.random_weights());
+    // The shipped task-1 pair, found next to the source tree whatever the working directory.
+    for w in [&cfg.predictor.model.weights, &cfg.policy.model.weights] {
+        let path = std::path::Path::new(w.as_str());
+        assert!(path.is_absolute() && path.is_file(), "{w}");
+        assert!(path.parent().unwrap().ends_with("weights/task1"), "{w}");
+    }
 }
 
 #[test]
