@@ -1,6 +1,6 @@
-//! Starts the real `flowrt-ursim` on loopback with free ports and waits until it is ready.
+//! Starts the real `flowrt-ursim` on loopback on ports the OS picks and waits until it is ready.
 
-use crate::{KillOnDrop, command, free_port};
+use crate::{KillOnDrop, command};
 use std::io::{BufRead, BufReader, Write};
 use std::net::{SocketAddr, TcpStream};
 use std::process::Stdio;
@@ -18,25 +18,22 @@ pub struct Ursim {
 }
 
 impl Ursim {
-    /// Starts `flowrt-ursim` with fresh ports plus `extra` arguments.
+    /// Starts `flowrt-ursim` on fresh ports plus `extra` arguments.
     pub fn start(extra: &[&str]) -> Ursim {
-        let port = |p: u16| p.to_string();
+        // Port 0 everywhere: the simulator binds what the OS hands it and reports the addresses on
+        // its ready line. Picking "free" ports here and passing them on raced with the other tests'
+        // connections, which take ephemeral ports too (a bind failure read as an early exit).
         let mut child = command("flowrt-ursim")
-            .args(["--host", "127.0.0.1", "--rtde-port", &port(free_port())])
             .args([
+                "--host",
+                "127.0.0.1",
+                "--rtde-port",
+                "0",
                 "--dashboard-port",
-                &port(free_port()),
-                "--script-port",
-                &port(free_port()),
-            ])
-            .args([
-                "--control-port",
-                &port(free_port()),
-                "--primary-port",
-                "0",
-                "--realtime-port",
                 "0",
             ])
+            .args(["--script-port", "0", "--control-port", "0"])
+            .args(["--primary-port", "0", "--realtime-port", "0"])
             .args(extra)
             .stdout(Stdio::piped())
             // The simulator logs to stderr; quiet unless the test run asks for more.
