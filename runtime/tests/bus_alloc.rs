@@ -1,10 +1,12 @@
 //! What the bus allocates in steady state, which decides what a real-time thread may call.
 //!
-//! Receiving allocates nothing, so the servo thread may take chunks from the bus. Publishing does
-//! allocate: iceoryx2 0.10 creates a small reference-counted state for every loaned sample
-//! (`ChunkMutSharedState`), one heap allocation per send. A real-time thread must therefore hand
-//! what it publishes to a normal thread (an rtrb ring) instead of calling `send` itself. The
-//! second test pins that count, so an iceoryx2 upgrade that removes the allocation is noticed.
+//! Receiving from connected publishers allocates nothing, but the first receive after a new
+//! publisher appeared sets up its connection and allocates (37 times here). Publishing allocates
+//! too: iceoryx2 0.10 creates a small reference-counted state for every loaned sample
+//! (`ChunkMutSharedState`), one heap allocation per send. A real-time thread must therefore leave
+//! both to a normal thread and exchange messages with it through rtrb rings (the servo's bus
+//! thread). The last two tests pin that behaviour, so an iceoryx2 upgrade that changes it is
+//! noticed.
 
 use flowrt_runtime::alloc::{CountingAllocator, count_allocations};
 use flowrt_runtime::bus::Bus;
@@ -77,5 +79,38 @@ fn publishing_allocates_once_per_sample_in_iceoryx2_0_10() {
     assert_eq!(
         n, 1000,
         "iceoryx2's per-loan allocation changed: revisit who may publish from a real-time thread"
+    );
+}
+
+/// The servo's subscriber predates every policy process, and each (re)start of one is a new
+/// publisher to it.
+#[test]
+fn receiving_from_a_publisher_that_came_later_allocates_once_in_iceoryx2_0_10() {
+    let bus = bus("alloc_late");
+    let subscriber = bus
+        .subscriber::<ActionChunk>(topic::ACTIONS)
+        .create()
+        .unwrap();
+    assert!(subscriber.receive().unwrap().is_none());
+    let publisher = bus
+        .publisher::<ActionChunk>(topic::ACTIONS)
+        .create()
+        .unwrap();
+    let mut allocations = Vec::new();
+    for id in 0..3 {
+        publisher
+            .send(ActionChunk {
+                chunk_id: id,
+                ..Default::default()
+            })
+            .unwrap();
+        let (n, got) = count_allocations(|| subscriber.receive().unwrap().map(|c| c.chunk_id));
+        assert_eq!(got, Some(id));
+        allocations.push(n);
+    }
+    assert!(
+        allocations[0] > 0 && allocations[1..] == [0, 0],
+        "iceoryx2's connection set-up on receive changed ({allocations:?}): revisit whether the \
+         servo thread may receive itself"
     );
 }

@@ -68,7 +68,7 @@ pub struct Rig {
 /// and the `actions` port a scripted producer answers on.
 pub struct Observer {
     pub config: rt_config::Config,
-    _bus: Bus,
+    bus: Bus,
     state_sub: Subscriber<RobotState>,
     event_sub: Subscriber<ServoEvent>,
     request_sub: Subscriber<InferRequest>,
@@ -198,7 +198,7 @@ impl Observer {
         let actions = bus.publisher(topic::ACTIONS).create().expect("actions");
         Observer {
             config,
-            _bus: bus,
+            bus,
             state_sub,
             event_sub,
             request_sub,
@@ -207,6 +207,16 @@ impl Observer {
             events: Vec::new(),
             requests: Vec::new(),
         }
+    }
+
+    /// Replaces the `actions` publisher with a new one, as a restarted policy does: to the servo
+    /// it is a publisher that came after it.
+    pub fn reopen_actions(&mut self) {
+        self.actions = self
+            .bus
+            .publisher(topic::ACTIONS)
+            .create()
+            .expect("actions");
     }
 
     /// Reads everything the servo published since the last call.

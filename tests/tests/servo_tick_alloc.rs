@@ -1,8 +1,10 @@
 //! The servo thread allocates nothing after start-up (issue 4), checked on the real flowrt-servo:
 //! its counting allocator counts every tick's heap allocations on the servo thread (RTDE poll,
-//! chunk receive, scheduler, Ruckig, safety, RTDE encode and send to flowrt-ursim, the outbox and
+//! the chunk inbox, scheduler, Ruckig, safety, RTDE encode and send to flowrt-ursim, the outbox and
 //! record rings), and its summary adds them up. More than 10,000 ticks with a scripted producer
-//! answering every request, so chunks keep arriving.
+//! answering every request, so chunks keep arriving, from a new publisher every 2 s as from a
+//! restarted policy (iceoryx2 allocates when a subscriber first sees a publisher that came later,
+//! which the servo's bus thread absorbs).
 
 use std::time::Duration;
 
@@ -22,6 +24,7 @@ fn ten_thousand_ticks_with_chunks_arriving_allocate_nothing_on_the_servo_thread(
     while rig.states.last().map_or(0, |p| p.state.seq) < TICKS + 500 {
         rig.run_for(leg, Some(&mut producer));
         producer.action[0] = -producer.action[0];
+        rig.reopen_actions();
     }
     assert!(rig.stop().success(), "flowrt-servo exits 0 on SIGTERM");
     let text = std::fs::read_to_string(&rig.summary).expect("the servo wrote its summary");

@@ -4,8 +4,9 @@
 //! affinity), connects, starts the servo program, holds the measured pose, then runs one
 //! [`ServoTick`] per period: wait for the absolute deadline (or the robot's next package) -> read
 //! the newest RTDE state -> scheduler, Ruckig, safety -> send the command, queue `robot/state`,
-//! `servo/events`, `infer/request` for the bus. Publishing allocates in iceoryx2 0.10, so a
-//! normal thread ([`outbox`]) publishes what the servo thread queues in an `rtrb` ring. The
+//! `servo/events`, `infer/request` for the bus. Publishing and (on a new publisher) receiving
+//! allocate in iceoryx2 0.10, so a normal thread ([`bus_thread`]) publishes what the servo thread
+//! queues in an `rtrb` ring and receives the chunks into another. The
 //! servo thread also hands [`Record`]s to the calling thread through another ring; that thread
 //! logs, keeps the [`Stats`] histograms, reports health (ready, status, watchdog) and restarts
 //! the servo program after a cleared protective stop.
@@ -32,9 +33,9 @@
 //! assert!(out.infer_request.is_some());
 //! ```
 
+mod bus_thread;
 mod error;
 mod monitor;
-mod outbox;
 mod record;
 mod safety;
 mod servo_loop;

@@ -14,7 +14,7 @@ use rtrb::RingBuffer;
 use super::record::{RING_CAPACITY, Record};
 use super::startup::{Endpoints, IO_TIMEOUT};
 use super::stats::{Stats, Summary};
-use super::{ServoError, outbox, servo_loop};
+use super::{ServoError, bus_thread, servo_loop};
 
 /// How often the summary is logged and the health status updated.
 const SUMMARY_EVERY: Duration = Duration::from_secs(1);
@@ -32,11 +32,7 @@ pub fn run(cfg: &Config, stop: Arc<AtomicBool>) -> Result<Summary, ServoError> {
     let thread_cfg = cfg.clone();
     let (thread_stop, thread_dropped) = (Arc::clone(&stop), Arc::clone(&dropped));
     let bus_done = Arc::new(AtomicBool::new(false));
-    let (outbox, bus_thread) = outbox::start(cfg.bus.namespace.clone(), Arc::clone(&bus_done))
-        .map_err(|source| ServoError::Spawn {
-            what: "bus publisher",
-            source,
-        })?;
+    let (outbox, inbox, bus) = bus_thread::start(cfg.bus.namespace.clone(), Arc::clone(&bus_done))?;
     let servo = std::thread::Builder::new()
         .name("flowrt-servo".into())
         .spawn(move || {
@@ -46,6 +42,7 @@ pub fn run(cfg: &Config, stop: Arc<AtomicBool>) -> Result<Summary, ServoError> {
                 &thread_stop,
                 producer,
                 thread_dropped,
+                inbox,
                 outbox,
             )
         })
@@ -77,9 +74,9 @@ pub fn run(cfg: &Config, stop: Arc<AtomicBool>) -> Result<Summary, ServoError> {
     }
     monitor.health.stopping();
     let result = servo.join().map_err(|_| ServoError::Panicked)?;
-    // The servo thread is gone: let the publisher drain what it left and end.
+    // The servo thread is gone: let the bus thread drain what it left and end.
     bus_done.store(true, Ordering::Release);
-    bus_thread.join().map_err(|_| ServoError::Panicked)??;
+    bus.join().map_err(|_| ServoError::Panicked)?;
     monitor.stats.dropped(dropped.swap(0, Ordering::Relaxed));
     let summary = monitor.stats.summary();
     tracing::info!("servo stopped: {summary}");

@@ -9,9 +9,8 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant};
 
 use flowrt_runtime::alloc::thread_allocations;
-use flowrt_runtime::bus::{Bus, Subscriber};
 use flowrt_runtime::motion::TcpPose;
-use flowrt_runtime::msg::{ActionChunk, EventKind, Reason, ServoEvent, topic};
+use flowrt_runtime::msg::{EventKind, Reason, ServoEvent};
 use flowrt_runtime::robot_program::ServoMode;
 use flowrt_runtime::rtde::dashboard::Dashboard;
 use flowrt_runtime::rtde::{Backoff, Client};
@@ -20,7 +19,7 @@ use rt_config::{Clock, Config};
 use rtrb::Producer;
 
 use super::ServoError;
-use super::outbox::{Outbound, Outbox};
+use super::bus_thread::{Inbox, Outbound, Outbox};
 use super::record::{Record, TickTiming};
 use super::startup::{self, Endpoints, IO_TIMEOUT};
 use super::tick::{ServoTick, TickInput};
@@ -35,20 +34,10 @@ const ROBOT_POLL_NS: u64 = 100_000;
 const BACKOFF_INITIAL: Duration = Duration::from_millis(100);
 const BACKOFF_MAX: Duration = Duration::from_secs(2);
 
-/// The bus ports of the servo thread (not `Send`: opened on the servo thread). It only receives
-/// here (allocation-free); what it publishes goes through the [`Outbox`].
+/// The servo thread's ends of the bus thread's rings: only `rtrb`, which never allocates.
 struct Ports {
-    actions: Subscriber<ActionChunk>,
+    inbox: Inbox,
     outbox: Outbox,
-}
-
-impl Ports {
-    fn open(bus: &Bus, outbox: Outbox) -> Result<Self, ServoError> {
-        Ok(Self {
-            actions: bus.subscriber(topic::ACTIONS).create()?,
-            outbox,
-        })
-    }
 }
 
 /// The `read` side of the RTDE link: newest sample, when it came, whether the link lives.
@@ -148,6 +137,7 @@ pub(super) fn run(
     stop: &AtomicBool,
     ring: Producer<Record>,
     dropped: Arc<std::sync::atomic::AtomicU64>,
+    inbox: Inbox,
     outbox: Outbox,
 ) -> Result<u32, ServoError> {
     let report = flowrt_runtime::rt::apply(&cfg.rt.servo)?;
@@ -156,11 +146,7 @@ pub(super) fn run(
     }
     let mut recorder = Recorder { ring, dropped };
     let mut client = startup::connect(&ep, &cfg.servo)?;
-    let bus = Bus::builder()
-        .namespace(&cfg.bus.namespace)
-        .name("flowrt-servo")
-        .create()?;
-    let mut ports = Ports::open(&bus, outbox)?;
+    let mut ports = Ports { inbox, outbox };
     let sample = *client.sample();
     let pose = TcpPose::from_ur(sample.actual_tcp_pose);
     let mut tick = ServoTick::new(cfg, pose, sample.program.gripper_width_m)?;
@@ -195,8 +181,8 @@ pub(super) fn run(
         }
         // Every queued chunk gets a verdict, the newest through the tick: in a flood, taking one
         // per tick would let the queue overwrite valid chunks.
-        let mut chunk = ports.actions.receive().ok().flatten();
-        while let Some(next) = ports.actions.receive().ok().flatten() {
+        let mut chunk = ports.inbox.pop();
+        while let Some(next) = ports.inbox.pop() {
             if let Some(older) = chunk.replace(next) {
                 tick.offer(&older, t.woke_ns);
             }
@@ -206,7 +192,7 @@ pub(super) fn run(
             sample: client.sample(),
             sample_host_ns: link.sample_host_ns,
             link_up: link.up(),
-            chunk: chunk.as_deref(),
+            chunk: chunk.as_ref(),
         });
         // write: a refused or dropped command is superseded by the next tick's.
         if link.up() {
