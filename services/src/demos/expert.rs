@@ -28,8 +28,11 @@ const STANDOFF_M: f64 = 0.045;
 /// Gripper opening while pushing: both fingers on the box's 6 cm face, a two-point pusher that
 /// keeps the box from turning.
 pub const PUSH_GRIPPER_M: f64 = 0.02;
-/// The expert stops pushing this close to the goal (success is within 3 cm).
-const DONE_M: f64 = 0.012;
+/// The expert stops pushing this close to the goal (success is within 3 cm). A teleoperator puts
+/// the box on the goal mark, not at the edge of what counts: a policy trained on demos that
+/// stopped 1.2 cm short stopped 3.6-6 cm short, its own error on top, and backed off as the demos
+/// do at the end (2 of 6 task-1 episodes, 4 of 20 before).
+const DONE_M: f64 = 0.004;
 /// Leaving the push line by more than this sends the tool back behind the box.
 const LOST_LATERAL_M: f64 = 0.022;
 /// The tool this far past the box's face has slipped by it. Generous: the box's pose comes from
@@ -390,6 +393,7 @@ mod tests {
             success: world.success(),
             t_s: t,
             lost,
+            final_m: world.distance_to_goal_m(),
         }
     }
 
@@ -399,6 +403,8 @@ mod tests {
         success: bool,
         t_s: f64,
         lost: usize,
+        /// The box's distance to its goal at the end, m.
+        final_m: f32,
     }
 
     #[test]
@@ -414,6 +420,16 @@ mod tests {
                      {lost} times {runs:?}"
                 );
                 assert!(ok >= 11, "task {task} {scenario:?}: {runs:?}");
+                // On the goal mark, well inside the 3 cm of success: a policy's imitation error
+                // comes on top of wherever the demos leave the box.
+                let far = runs
+                    .iter()
+                    .filter(|r| r.success && r.final_m > 0.01)
+                    .count();
+                assert_eq!(
+                    far, 0,
+                    "task {task} {scenario:?}: boxes left over 1 cm from the goal"
+                );
                 // Pushed straight at the goal, re-aimed every step, the box was lost 2-4 times here.
                 assert!(
                     lost <= 1,
