@@ -1,5 +1,5 @@
 //! `flowrt up` as a user runs it: on the embedded default deployment it starts the whole loop
-//! (simulator, servo, camera, predictor, policy, recorder), executes chunks of the random-weight
+//! (simulator, servo, camera, predictor, policy, recorder), executes chunks of the shipped task-1
 //! policy with none rejected and exits 0 after `--seconds`; the recording of that run holds every
 //! topic and `flowrt episode metrics` reads jerkiness and cadence from it. A child killed mid-run is
 //! restarted (and reported) while the run still ends cleanly.
