@@ -30,7 +30,7 @@ const STANDOFF_M: f64 = 0.045;
 pub const PUSH_GRIPPER_M: f64 = 0.02;
 /// The plan stops pushing when its model of the box is this close to the goal (success is within
 /// 3 cm). A teleoperator aims at the goal mark, not at the edge of what counts: policies trained
-/// on demos whose plan stopped 1.2 cm short stopped 3.2-7 cm short, their own error on top, and
+/// on demos whose plan stopped 1.2 cm short stopped 3.1-5.8 cm short, their own error on top, and
 /// backed off as the demos do at the end. The arm lags the plan, so real boxes end 0.3-2.7 cm off.
 const DONE_M: f64 = 0.004;
 /// Leaving the push line by more than this sends the tool back behind the box.
