@@ -19,6 +19,7 @@ use flowrt_runtime::time::now_ns;
 use flowrt_world::Task;
 use rt_config::Config;
 
+use super::RobotBehavior;
 use super::expert::{Expert, Phase};
 use crate::learn::{Embodiment, EpisodeMeta, instruction};
 use crate::up::{Outcome, Plan, Supervisor, SupervisorOptions, own_dir};
@@ -37,6 +38,9 @@ pub struct EpisodeSpec {
     pub task: Task,
     pub scenario: rt_config::Scenario,
     pub seed: u64,
+    /// `push`, or `recover`: the expert gives up once short of the goal and pushes again
+    /// ([`Expert::recovering`]).
+    pub behavior: RobotBehavior,
     /// Give up after this long of expert control.
     pub time_limit: Duration,
     /// The finished recording.
@@ -224,6 +228,9 @@ pub fn record(base: &Config, spec: &EpisodeSpec) -> anyhow::Result<EpisodeResult
         dt_ns as f64 * 1e-9,
         cadence.h_e as usize,
     );
+    if spec.behavior == RobotBehavior::Recover {
+        expert = expert.recovering();
+    }
     let started = Instant::now();
     let mut last_chunk: Option<Instant> = None;
     let (mut chunks, mut success_at) = (0u64, None::<Instant>);
@@ -300,7 +307,7 @@ pub fn record(base: &Config, spec: &EpisodeSpec) -> anyhow::Result<EpisodeResult
         scenario: format!("{:?}", spec.scenario).to_lowercase(),
         seed: spec.seed,
         embodiment: Embodiment::Robot,
-        behavior: "push".to_owned(),
+        behavior: spec.behavior.as_str().to_owned(),
         instruction: instruction(spec.task).to_owned(),
         success,
         action_dt_ms: cadence.action_dt_ms,

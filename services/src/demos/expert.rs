@@ -3,7 +3,8 @@
 //! and push it square to a face: across onto the goal's line, then along it to the goal.
 //!
 //! Like a teleoperator it is not perfect: its speed differs per episode, its hand wavers (a
-//! smooth, autoregressive jitter on every step) and now and then it pauses for a moment.
+//! smooth, autoregressive jitter on every step) and now and then it pauses for a moment. A
+//! recovering expert ([`Expert::recovering`]) also gives up once, short of the goal, and comes back.
 
 use glam::DVec2;
 use rand::{Rng, SeedableRng};
@@ -45,6 +46,11 @@ const MAX_STEP_M: f64 = 0.025;
 const ACROSS_M: f64 = 0.012;
 /// A push across ends this close to the goal's line.
 const ACROSS_DONE_M: f64 = 0.003;
+/// Where a recovering expert gives up its first push along, m from the goal: where the policies
+/// trained on straight demos stopped and backed off for good (3.2-9 cm in 11 of 12 failures).
+const GIVE_UP_M: std::ops::Range<f64> = 0.035..0.08;
+/// How long it then waits, backed off, before it pushes again: actions.
+const HESITATE_STEPS: std::ops::Range<usize> = 8..25;
 
 /// Which way the box is pushed. Both goals lie on a line along the table's x axis, and the box
 /// must be pushed square to a face: pushed at an angle it slips sideways along the fingers, so a
@@ -97,6 +103,10 @@ pub struct Expert {
     leg: Leg,
     /// Actions left of a pause.
     pause_left: usize,
+    /// A recovering expert's first push along ends this far from the goal (once).
+    give_up_m: Option<f64>,
+    /// Actions left of waiting, backed off, after giving up.
+    hesitate_left: usize,
     dt_s: f64,
     /// Actions of each plan that execute before the next (`cadence.h_e`).
     h_e: usize,
@@ -141,9 +151,20 @@ impl Expert {
             jitter: DVec2::ZERO,
             leg: Leg::Along(1.0),
             pause_left: 0,
+            give_up_m: None,
+            hesitate_left: 0,
             dt_s,
             h_e,
         }
+    }
+
+    /// The same expert, but its first push along the goal's line stops 3.5-8 cm short; it backs off
+    /// as if done, waits a second or two, and pushes again: demos of the policies' one failure
+    /// (backing off short of the goal, for good) and of the way out of it.
+    pub fn recovering(mut self) -> Self {
+        self.give_up_m = Some(self.rng.random_range(GIVE_UP_M));
+        self.hesitate_left = self.rng.random_range(HESITATE_STEPS);
+        self
     }
 
     pub fn phase(&self) -> Phase {
@@ -170,6 +191,9 @@ impl Expert {
         let real_to_goal = (self.goal - b.xy).length();
         if black.on_table == 0 {
             self.phase = Phase::Done;
+        } else if self.phase == Phase::Done && self.give_up_m.is_none() && self.hesitate_left > 0 {
+            // Given up short on purpose: wait backed off before pushing again.
+            self.hesitate_left = self.hesitate_left.saturating_sub(self.h_e);
         } else if self.phase == Phase::Done
             && real_to_goal > f64::from(table::SUCCESS_RADIUS_M) - 0.005
         {
@@ -211,6 +235,7 @@ impl Expert {
                 self.phase = sim.phase;
                 self.pause_left = sim.pause_left;
                 self.leg = sim.leg;
+                self.give_up_m = sim.give_up_m;
             }
         }
         self.rng = sim.rng;
@@ -232,7 +257,15 @@ impl Expert {
         let u = self.leg.direction();
         let across = matches!(self.leg, Leg::Across(_));
         // Pushed along x the box may pass beside the goal: done once level with it.
-        let arrived = to_goal.length() < DONE_M || (!across && to_goal.dot(u) < 0.0);
+        let mut arrived = to_goal.length() < DONE_M || (!across && to_goal.dot(u) < 0.0);
+        if let Some(give_up_m) = self
+            .give_up_m
+            .filter(|_| self.phase == Phase::Push && !across)
+            && to_goal.length() < give_up_m
+        {
+            self.give_up_m = None;
+            arrived = true;
+        }
         let across_done = across && to_goal.dot(u) < ACROSS_DONE_M;
         let contact = b.contact_m(u);
         let behind = b.xy - u * (contact + STANDOFF_M);
@@ -334,8 +367,9 @@ mod tests {
     use flowrt_world::{TcpPose, ViewSize, World, WorldConfig};
 
     /// Runs the expert against the world with a tool that follows its actions with a lag; returns
-    /// whether the box reached its goal, after how many seconds, and how often it was lost.
-    fn rollout(task: u32, seed: u64, scenario: flowrt_world::Scenario) -> Rollout {
+    /// whether the box reached its goal, after how many seconds, how often it was lost and how
+    /// often the expert backed off short of success.
+    fn rollout(task: u32, seed: u64, scenario: flowrt_world::Scenario, recover: bool) -> Rollout {
         let small = ViewSize {
             width_px: 32,
             height_px: 24,
@@ -354,6 +388,10 @@ mod tests {
             .step(&TcpPose::pointing_down(tcp), PUSH_GRIPPER_M, 0.02)
             .unwrap();
         let mut expert = Expert::new(task == 1, seed, 0.1, 4);
+        if recover {
+            expert = expert.recovering();
+        }
+        let mut short = 0;
         // A push that carried the box along the table and ended short of the goal lost it (a push
         // across onto the goal's line barely moves the box in x and ends there by plan).
         let (mut t, mut lost, mut push_from_x) = (0.0, 0, None);
@@ -375,7 +413,9 @@ mod tests {
             // The chunk is anchored at the measured pose; the arm follows its waypoints with a
             // lag, as the servo's jerk-limited tracking does.
             let mut waypoint = tcp;
+            let was_done = expert.phase() == Phase::Done;
             let plan = expert.plan(tcp, &state, 16);
+            short += usize::from(!was_done && expert.phase() == Phase::Done && !state.succeeded());
             for a in &plan[..4] {
                 waypoint = [0, 1, 2].map(|j| waypoint[j] + a[j]);
                 let from = tcp;
@@ -393,6 +433,7 @@ mod tests {
             success: world.success(),
             t_s: t,
             lost,
+            short,
             final_m: world.distance_to_goal_m(),
         }
     }
@@ -403,6 +444,8 @@ mod tests {
         success: bool,
         t_s: f64,
         lost: usize,
+        /// Times the expert backed off with the box outside the success radius.
+        short: usize,
         /// The box's distance to its goal at the end, m.
         final_m: f32,
     }
@@ -411,7 +454,8 @@ mod tests {
     fn the_expert_pushes_the_box_to_its_goal_in_tasks_1_and_3() {
         for scenario in [flowrt_world::Scenario::Seen, flowrt_world::Scenario::Unseen] {
             for task in [1, 3] {
-                let runs: Vec<Rollout> = (0..12).map(|s| rollout(task, s, scenario)).collect();
+                let runs: Vec<Rollout> =
+                    (0..12).map(|s| rollout(task, s, scenario, false)).collect();
                 let ok = runs.iter().filter(|r| r.success).count();
                 let mean_s = runs.iter().map(|r| r.t_s).sum::<f64>() / runs.len() as f64;
                 let lost: usize = runs.iter().map(|r| r.lost).sum();
@@ -436,6 +480,29 @@ mod tests {
                     "task {task} {scenario:?}: lost the box {lost} times"
                 );
             }
+        }
+    }
+
+    #[test]
+    fn a_recovering_expert_backs_off_short_once_then_pushes_the_box_home() {
+        for task in [1, 3] {
+            let seen = flowrt_world::Scenario::Seen;
+            let runs: Vec<Rollout> = (0..12).map(|s| rollout(task, s, seen, true)).collect();
+            let ok = runs.iter().filter(|r| r.success).count();
+            let gave_up = runs.iter().filter(|r| r.short >= 1).count();
+            eprintln!("task {task}: {ok}/12, {gave_up}/12 backed off short {runs:?}");
+            assert!(ok >= 11, "task {task}: {runs:?}");
+            // Boxes that start within 8 cm of the goal may be given up on only once they are near
+            // enough to count as home; the rest back off short once.
+            assert!(gave_up >= 8, "task {task}: {runs:?}");
+            assert!(runs.iter().all(|r| r.short <= 2), "task {task}: {runs:?}");
+            let straight = (0..12)
+                .map(|s| rollout(task, s, seen, false).short)
+                .sum::<usize>();
+            assert!(
+                straight <= 2,
+                "task {task}: straight expert backed off short {straight} times"
+            );
         }
     }
 }

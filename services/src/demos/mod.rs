@@ -30,8 +30,9 @@ pub struct DemosOptions {
     /// robot (the scripted expert through the real servo) or human.
     #[arg(long, default_value = "robot")]
     pub embodiment: Embodiment,
-    /// How the objects move: `push` for the robot (its default); grasp-carry, flick, slide,
-    /// fast-push or `mixed` (the default: cycle) for a human.
+    /// How the objects move: `push` (the default) or `recover` (gives up once 3.5-8 cm short,
+    /// backs off, and pushes again) for the robot; grasp-carry, flick, slide, fast-push or
+    /// `mixed` (the default: cycle) for a human.
     #[arg(long)]
     pub behavior: Option<String>,
     /// Directory the episodes go to (created).
@@ -65,6 +66,34 @@ fn parse_seconds(s: &str) -> Result<Duration, String> {
         .filter(|v| v.is_finite() && *v > 0.0)
         .map(Duration::from_secs_f64)
         .ok_or_else(|| format!("{s:?}: expected a positive number of seconds"))
+}
+
+/// How the robot expert moves the box.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum RobotBehavior {
+    /// Straight to the goal.
+    Push,
+    /// Gives up once, short of the goal, and pushes again.
+    Recover,
+}
+
+impl RobotBehavior {
+    fn parse(s: &str) -> anyhow::Result<Self> {
+        match s {
+            "push" => Ok(Self::Push),
+            "recover" => Ok(Self::Recover),
+            b => anyhow::bail!(
+                "the robot expert pushes: --behavior {b} is not push or recover (a human behaviour needs --embodiment human)"
+            ),
+        }
+    }
+
+    pub fn as_str(self) -> &'static str {
+        match self {
+            Self::Push => "push",
+            Self::Recover => "recover",
+        }
+    }
 }
 
 /// What a run recorded.
@@ -111,11 +140,7 @@ pub fn run(options: &DemosOptions) -> anyhow::Result<DemosReport> {
             expert::CONVENTION
         );
     }
-    if let Some(b) = options.behavior.as_deref().filter(|b| *b != "push") {
-        anyhow::bail!(
-            "the robot expert pushes: --behavior {b} is a human behaviour (use --embodiment human)"
-        );
-    }
+    let behavior = RobotBehavior::parse(options.behavior.as_deref().unwrap_or("push"))?;
     std::fs::create_dir_all(&options.out)
         .with_context(|| format!("cannot create --out {}", options.out.display()))?;
     let scenario = format!("{:?}", options.scenario).to_lowercase();
@@ -128,10 +153,12 @@ pub fn run(options: &DemosOptions) -> anyhow::Result<DemosReport> {
             task,
             scenario: options.scenario,
             seed,
+            behavior,
             time_limit: options.time_limit,
             out: options.out.join(format!(
-                "task{}-robot-push-{scenario}-seed{seed:05}.mcap",
-                options.task
+                "task{}-robot-{}-{scenario}-seed{seed:05}.mcap",
+                options.task,
+                behavior.as_str()
             )),
         };
         let result =
