@@ -29,11 +29,15 @@ const STANDOFF_M: f64 = 0.045;
 /// Gripper opening while pushing: both fingers on the box's 6 cm face, a two-point pusher that
 /// keeps the box from turning.
 pub const PUSH_GRIPPER_M: f64 = 0.02;
-/// The plan stops pushing when its model of the box is this close to the goal (success is within
-/// 3 cm). A teleoperator aims at the goal mark, not at the edge of what counts: policies trained
-/// on demos whose plan stopped 1.2 cm short stopped 3.1-5.8 cm short, their own error on top, and
-/// backed off as the demos do at the end. The arm lags the plan, so real boxes end 0.3-2.7 cm off.
+/// The plan stops pushing when its model of the box is this close to the point it aims at
+/// (success is within 3 cm of the goal). A teleoperator aims at the goal mark, not at the edge of
+/// what counts: policies trained on demos whose plan stopped 1.2 cm short stopped 3.1-5.8 cm
+/// short, their own error on top, and backed off as the demos do at the end.
 const DONE_M: f64 = 0.004;
+/// A push along the goal's line aims this far past the goal. The arm lags the plan, so the boxes
+/// of a plan aimed at the goal ended 0.8-2.0 cm short of it, and the policies trained on those
+/// demos failed 3.3-6 cm short: aimed past, the demos' boxes end around the goal.
+const AIM_PAST_M: f64 = 0.012;
 /// Leaving the push line by more than this sends the tool back behind the box.
 const LOST_LATERAL_M: f64 = 0.022;
 /// The tool this far past the box's face has slipped by it. Generous: the box's pose comes from
@@ -256,8 +260,13 @@ impl Expert {
         }
         let u = self.leg.direction();
         let across = matches!(self.leg, Leg::Across(_));
-        // Pushed along x the box may pass beside the goal: done once level with it.
-        let mut arrived = to_goal.length() < DONE_M || (!across && to_goal.dot(u) < 0.0);
+        // Pushed along x the box may pass beside the point it aims at: done once level with it.
+        let to_aim = if across {
+            to_goal
+        } else {
+            to_goal + u * AIM_PAST_M
+        };
+        let mut arrived = to_aim.length() < DONE_M || (!across && to_aim.dot(u) < 0.0);
         if let Some(give_up_m) = self
             .give_up_m
             .filter(|_| self.phase == Phase::Push && !across)
@@ -315,7 +324,7 @@ impl Expert {
                 let remaining = if across {
                     to_goal.dot(u)
                 } else {
-                    to_goal.length() - DONE_M * 0.5
+                    to_aim.length() - DONE_M * 0.5
                 };
                 let s = (v * 0.8).min(remaining.max(0.002));
                 (b.xy - u * (contact - s), PUSH_Z_M, s * 1.5)
@@ -395,6 +404,7 @@ mod tests {
         // A push that carried the box along the table and ended short of the goal lost it (a push
         // across onto the goal's line barely moves the box in x and ends there by plan).
         let (mut t, mut lost, mut push_from_x) = (0.0, 0, None);
+        let start_x = world.objects()[0].x_m;
         let lowered = |e: &Expert| matches!(e.phase(), Phase::Descend | Phase::Push);
         while t < 25.0 {
             let state = world_state(&world, 0, (0, 0));
@@ -435,6 +445,14 @@ mod tests {
             lost,
             short,
             final_m: world.distance_to_goal_m(),
+            past_m: {
+                let goal_x = if task == 1 {
+                    table::RED_GOAL_XY_M[0]
+                } else {
+                    table::BLUE_GOAL_XY_M[0]
+                };
+                (world.objects()[0].x_m - goal_x) * (goal_x - start_x).signum()
+            },
         }
     }
 
@@ -448,6 +466,8 @@ mod tests {
         short: usize,
         /// The box's distance to its goal at the end, m.
         final_m: f32,
+        /// How far past the goal it ended along the table's x, m (negative: short of it).
+        past_m: f32,
     }
 
     #[test]
@@ -464,15 +484,17 @@ mod tests {
                      {lost} times {runs:?}"
                 );
                 assert!(ok >= 11, "task {task} {scenario:?}: {runs:?}");
-                // Aimed at the goal point, well inside the 3 cm of success: a policy's imitation
-                // error comes on top of wherever the demos leave the box. The arm lags the plan,
-                // which stops when its own model of the box arrives, so many end 1-2.7 cm off
-                // (the "push again" line is 2.5 cm); stopping 12 mm short, 0-2 of 12 were within
-                // 1 cm here, aiming at the point 5-7.
-                let near = runs.iter().filter(|r| r.final_m < 0.01).count();
+                // Aimed past the goal, the boxes end past it, well inside the 3 cm of success: a
+                // policy's error comes on top of wherever the demos leave the box, and the
+                // policies stopped short. Aimed at the goal this median was -0.1-+0.1 cm here,
+                // and the real servo's lag left boxes 0.8-2.0 cm short; aimed 1.2 cm past,
+                // +0.9-1.1 cm here, and 6 real demos ended 0.1-1.3 cm past.
+                let mut past: Vec<f32> = runs.iter().map(|r| r.past_m).collect();
+                past.sort_by(f32::total_cmp);
                 assert!(
-                    near >= 4,
-                    "task {task} {scenario:?}: {near}/12 within 1 cm {runs:?}"
+                    (0.005..0.02).contains(&past[6]),
+                    "task {task} {scenario:?}: median {} m past the goal {runs:?}",
+                    past[6]
                 );
                 // Pushed straight at the goal, re-aimed every step, the box was lost 2-4 times here.
                 assert!(
