@@ -36,7 +36,7 @@ pub const PUSH_GRIPPER_M: f64 = 0.02;
 const DONE_M: f64 = 0.004;
 /// A push along the goal's line aims this far past the goal. The arm lags the plan, so the boxes
 /// of a plan aimed at the goal ended 0.8-2.0 cm short of it, and the policies trained on those
-/// demos failed 3.3-6 cm short: aimed past, the demos' boxes end around the goal.
+/// demos failed 3.2-9 cm short (11 of 12 failures): aimed past, the demos' boxes end around it.
 const AIM_PAST_M: f64 = 0.012;
 /// Leaving the push line by more than this sends the tool back behind the box.
 const LOST_LATERAL_M: f64 = 0.022;
@@ -446,11 +446,7 @@ mod tests {
             short,
             final_m: world.distance_to_goal_m(),
             past_m: {
-                let goal_x = if task == 1 {
-                    table::RED_GOAL_XY_M[0]
-                } else {
-                    table::BLUE_GOAL_XY_M[0]
-                };
+                let goal_x = expert.goal.x as f32;
                 (world.objects()[0].x_m - goal_x) * (goal_x - start_x).signum()
             },
         }

@@ -181,3 +181,20 @@ pub fn run(options: &DemosOptions) -> anyhow::Result<DemosReport> {
     );
     Ok(report)
 }
+
+#[cfg(test)]
+mod tests {
+    use super::RobotBehavior;
+
+    #[test]
+    fn the_robot_behaviours_parse_and_a_human_one_is_refused_by_name() {
+        for b in [RobotBehavior::Push, RobotBehavior::Recover] {
+            assert_eq!(RobotBehavior::parse(b.as_str()).unwrap(), b);
+        }
+        let e = RobotBehavior::parse("flick").unwrap_err().to_string();
+        assert!(
+            e.contains("flick") && e.contains("--embodiment human"),
+            "{e}"
+        );
+    }
+}
