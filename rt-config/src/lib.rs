@@ -139,8 +139,11 @@ impl Config {
                 message: format!("cannot read the configuration file: {e}"),
             }],
         })?;
+        // Absolute, so the paths stay right in a copy of the effective configuration written
+        // elsewhere (`flowrt up` hands its services one in a temporary directory).
         let dir = path.parent().unwrap_or(Path::new(""));
-        Self::from_toml_str(&text, &origin).map(|cfg| cfg.with_weights_relative_to(dir))
+        let dir = std::path::absolute(dir).unwrap_or_else(|_| dir.to_owned());
+        Self::from_toml_str(&text, &origin).map(|cfg| cfg.with_weights_relative_to(&dir))
     }
 
     /// Relative weights paths taken relative to `dir` (see [`ModelCommon::weights`]).

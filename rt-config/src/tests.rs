@@ -35,6 +35,25 @@ fn embedded_default_is_valid_and_simulated() {
 }
 
 #[test]
+fn weights_named_by_a_file_given_by_a_relative_path_survive_a_copy_elsewhere() {
+    // `flowrt up --config config/task3.toml` from the repository root: the services read a copy
+    // of the effective configuration in a temporary directory. (Tests run in the crate's root.)
+    let cfg = Config::from_file("../config/task3.toml").unwrap();
+    let copy_dir = tempfile::tempdir().unwrap();
+    let copy = copy_dir.path().join("flowrt.toml");
+    std::fs::write(&copy, cfg.to_toml()).unwrap();
+    let copied = Config::from_file(&copy).unwrap();
+    for w in [
+        &copied.predictor.model.weights,
+        &copied.policy.model.weights,
+    ] {
+        let path = std::path::Path::new(w.as_str());
+        assert!(path.is_absolute() && path.is_file(), "{w}");
+        assert!(path.parent().unwrap().ends_with("weights/task3"), "{w}");
+    }
+}
+
+#[test]
 fn an_empty_file_gives_the_paper_defaults() {
     let cfg = load("").unwrap();
     assert_eq!(cfg, Config::default());
