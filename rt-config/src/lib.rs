@@ -25,7 +25,7 @@ mod servo;
 mod ursim;
 mod validate;
 
-use std::path::Path;
+use std::path::{Path, PathBuf};
 
 use serde::Serialize;
 
@@ -139,11 +139,8 @@ impl Config {
                 message: format!("cannot read the configuration file: {e}"),
             }],
         })?;
-        // Absolute, so the paths stay right in a copy of the effective configuration written
-        // elsewhere (`flowrt up` hands its services one in a temporary directory).
-        let dir = path.parent().unwrap_or(Path::new(""));
-        let dir = std::path::absolute(dir).unwrap_or_else(|_| dir.to_owned());
-        Self::from_toml_str(&text, &origin).map(|cfg| cfg.with_weights_relative_to(&dir))
+        Self::from_toml_str(&text, &origin)
+            .map(|cfg| cfg.with_weights_relative_to(&absolute_dir_of(path)))
     }
 
     /// Relative weights paths taken relative to `dir` (see [`ModelCommon::weights`]).
@@ -174,6 +171,15 @@ impl Config {
         toml::to_string(self)
             .unwrap_or_else(|e| format!("# cannot render the configuration: {e}\n"))
     }
+}
+
+/// The absolute directory of the file at `path`, so weights paths resolved against it stay right
+/// in a copy of the effective configuration written elsewhere (`flowrt up` hands its services
+/// one in a temporary directory). Taken of the file, not of its parent: a bare file name's
+/// parent is the empty path, which `std::path::absolute` refuses.
+fn absolute_dir_of(path: &Path) -> PathBuf {
+    let file = std::path::absolute(path).unwrap_or_else(|_| path.to_owned());
+    file.parent().map_or_else(PathBuf::new, Path::to_owned)
 }
 
 #[cfg(test)]

@@ -1,6 +1,8 @@
 //! One test per rule: each feeds a file that breaks exactly that rule and checks the error names
 //! the key (and the other key of a contradiction).
 
+use std::path::Path;
+
 use crate::{Config, ConfigErrors, Mode, PolicyBackend, RobotKind};
 
 fn load(text: &str) -> Result<Config, ConfigErrors> {
@@ -51,6 +53,17 @@ fn weights_named_by_a_file_given_by_a_relative_path_survive_a_copy_elsewhere() {
         assert!(path.is_absolute() && path.is_file(), "{w}");
         assert!(path.parent().unwrap().ends_with("weights/task3"), "{w}");
     }
+}
+
+#[test]
+fn a_config_given_by_a_bare_file_name_resolves_against_the_working_directory() {
+    // `cd config && flowrt up --config task3.toml`: the file's parent is the empty path.
+    let cwd = std::env::current_dir().unwrap();
+    assert_eq!(crate::absolute_dir_of(Path::new("task3.toml")), cwd);
+    assert_eq!(
+        crate::absolute_dir_of(Path::new("../config/task3.toml")),
+        cwd.join("../config")
+    );
 }
 
 #[test]
