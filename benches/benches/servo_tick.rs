@@ -5,7 +5,7 @@ use criterion::{Criterion, criterion_group, criterion_main};
 use flowrt_runtime::motion::TcpPose;
 use flowrt_runtime::msg::ActionChunk;
 use flowrt_runtime::rtde::RobotSample;
-use flowrt_services::servo::{ServoTick, TickInput};
+use flowrt_servo::{ServoTick, TickInput};
 
 const HOME: [f64; 6] = [0.13, -0.49, 0.39, 0.0, 3.14, 0.0];
 

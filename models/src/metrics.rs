@@ -1,5 +1,5 @@
 //! Evaluation metrics: per-timestep IoU of predicted and true flow (the paper's Fig. 10), Dice and
-//! focal reports (Table II), and action jerkiness J (Eq. 14).
+//! focal reports (Table II).
 
 use crate::losses::{dice, focal};
 use candle_core::{DType, Result, Tensor};
@@ -48,26 +48,6 @@ pub fn flow_report(logits: &Tensor, target: &Tensor) -> Result<FlowReport> {
     })
 }
 
-/// Eq. 14: `1/(T-2) Σ_{t=2}^{T-1} ||a_{t+1} - 2 a_t + a_{t-1}||²` over a sequence of actions;
-/// `None` for fewer than three.
-pub fn jerkiness<A: AsRef<[f64]>>(actions: &[A]) -> Option<f64> {
-    if actions.len() < 3 {
-        return None;
-    }
-    let sum: f64 = actions
-        .windows(3)
-        .map(|w| {
-            let (a, b, c) = (w[0].as_ref(), w[1].as_ref(), w[2].as_ref());
-            a.iter()
-                .zip(b)
-                .zip(c)
-                .map(|((a, b), c)| (c - 2.0 * b + a).powi(2))
-                .sum::<f64>()
-        })
-        .sum();
-    Some(sum / (actions.len() - 2) as f64)
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -80,15 +60,6 @@ mod tests {
         let logits = Tensor::new(&[[[[5f32, 5.0, -5.0]], [[-5.0, -5.0, -5.0]]]], &dev).unwrap();
         let target = Tensor::new(&[[[[0f32, 1.0, 0.0]], [[0.0, 0.0, 0.0]]]], &dev).unwrap();
         assert_eq!(iou_per_timestep(&logits, &target).unwrap(), vec![0.5, 1.0]);
-    }
-
-    #[test]
-    fn jerkiness_is_zero_for_constant_velocity_and_known_for_a_kink() {
-        let line: Vec<[f64; 2]> = (0..5).map(|t| [t as f64, 2.0 * t as f64]).collect();
-        assert_eq!(jerkiness(&line), Some(0.0));
-        // 0, 0, 1: one second difference of 1 over T - 2 = 1.
-        assert_eq!(jerkiness(&[[0.0], [0.0], [1.0]]), Some(1.0));
-        assert_eq!(jerkiness(&[[0.0], [1.0]]), None);
     }
 
     #[test]

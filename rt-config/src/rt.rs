@@ -63,6 +63,18 @@ impl Section for Rt {
 }
 
 impl Rt {
+    /// The settings of the service whose key under `[rt]` is `name`.
+    pub fn service(&self, name: &str) -> Option<&RtService> {
+        match name {
+            "servo" => Some(&self.servo),
+            _ => self
+                .others()
+                .into_iter()
+                .find(|(n, _)| *n == name)
+                .map(|(_, s)| s),
+        }
+    }
+
     /// Every service but the servo, with its name.
     pub fn others(&self) -> [(&'static str, &RtService); 5] {
         [

@@ -6,6 +6,7 @@ pub mod alloc;
 pub mod bus;
 pub mod health;
 pub mod kinematics;
+pub mod lifecycle;
 pub mod motion;
 pub mod msg;
 pub mod robot_program;

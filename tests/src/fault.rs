@@ -126,7 +126,7 @@ impl Up {
             .unwrap_or_else(|e| panic!("the test deployment is valid: {e}\n{toml}"));
         let observer = Observer::new(&namespace, config);
         let mut child = command("flowrt")
-            .args(["up", "--config"])
+            .args(["up", "--verbose", "--config"])
             .arg(&config_path)
             .env(
                 "RUST_LOG",

@@ -228,9 +228,9 @@ fn main() -> Result<()> {
     // Stopped by SIGTERM once measured; --seconds only bounds a run the harness left behind.
     let backstop_s = (STARTUP + STOP_WAIT).as_secs_f64() + args.seconds;
     let mut up = Command::new(bin_dir.join("flowrt"))
-        .args(["up", "--seconds", &backstop_s.to_string(), "--config"])
+        .args(["up", "--verbose", "--seconds", &backstop_s.to_string(), "--config"])
         .arg(&config)
-        .env(flowrt_services::up::SUMMARY_DIR_ENV, dir.path())
+        .env(flowrt_up::SUMMARY_DIR_ENV, dir.path())
         .stdout(Stdio::null())
         .stderr(std::fs::File::create(&log)?)
         .spawn()

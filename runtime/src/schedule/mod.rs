@@ -32,6 +32,7 @@
 //! assert!((w.pose.position_m.x - 0.005).abs() < 1e-12);
 //! ```
 
+pub mod action;
 mod compose;
 mod config;
 mod history;

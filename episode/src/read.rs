@@ -1,0 +1,218 @@
+//! Reading episodes back: the summary, per-topic counts, metrics, and recovery of a file whose
+//! recorder died before writing its index.
+
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+
+use enumset::enum_set;
+use mcap::read::Options;
+
+use super::write::SUMMARY_METADATA;
+
+/// An episode could not be read.
+#[derive(Debug, thiserror::Error)]
+pub enum ReadError {
+    /// The file could not be opened or mapped.
+    #[error("cannot read {path}: {source}")]
+    Io {
+        /// The file.
+        path: PathBuf,
+        /// The OS error.
+        source: std::io::Error,
+    },
+    /// Not an MCAP file, or damaged before its first chunk.
+    #[error("{path} is not a readable MCAP recording: {source}")]
+    Mcap {
+        /// The file.
+        path: PathBuf,
+        /// mcap's error.
+        source: mcap::McapError,
+    },
+}
+
+/// A recording mapped into memory.
+pub struct Recording {
+    path: PathBuf,
+    map: memmap2::Mmap,
+}
+
+/// What `flowrt episode info` prints.
+#[derive(Debug, Clone, PartialEq)]
+pub struct EpisodeInfo {
+    /// Whether the file has its index and summary (false: the recorder died; recover it).
+    pub complete: bool,
+    /// The recorder's summary (empty when incomplete).
+    pub summary: BTreeMap<String, String>,
+    /// Messages per topic.
+    pub messages: BTreeMap<String, u64>,
+    /// First and last log time, Unix ns.
+    pub span_unix_ns: (u64, u64),
+}
+
+impl EpisodeInfo {
+    /// What `flowrt episode info` prints for `file`.
+    pub fn report<'a>(&'a self, file: &'a Path) -> impl std::fmt::Display + 'a {
+        InfoReport { info: self, file }
+    }
+
+    /// The `h_e` the recorder ran with, if its summary says.
+    pub fn h_e(&self) -> Option<usize> {
+        self.summary.get("h_e").and_then(|v| v.parse().ok())
+    }
+}
+
+struct InfoReport<'a> {
+    info: &'a EpisodeInfo,
+    file: &'a Path,
+}
+
+impl std::fmt::Display for InfoReport<'_> {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        let (info, file) = (self.info, self.file.display());
+        writeln!(f, "{file}")?;
+        if info.complete {
+            for (k, v) in &info.summary {
+                writeln!(f, "  {k}: {v}")?;
+            }
+        } else {
+            writeln!(
+                f,
+                "  incomplete: the recorder stopped before writing its index and summary; \
+                 `flowrt episode recover {file} --out FIXED.mcap` rewrites it (or `mcap recover`)"
+            )?;
+        }
+        let (first, last) = info.span_unix_ns;
+        writeln!(
+            f,
+            "  span_s: {:.3}",
+            last.saturating_sub(first) as f64 / 1e9
+        )?;
+        for (topic, n) in &info.messages {
+            writeln!(f, "  {topic}: {n} messages")?;
+        }
+        Ok(())
+    }
+}
+
+impl Recording {
+    /// Maps `path`.
+    pub fn open(path: &Path) -> Result<Self, ReadError> {
+        let io = |source| ReadError::Io {
+            path: path.to_owned(),
+            source,
+        };
+        let file = std::fs::File::open(path).map_err(io)?;
+        // SAFETY: the mapping is read-only; a recorder still appending to the file only adds bytes
+        // past the length mapped here.
+        let map = unsafe { memmap2::Mmap::map(&file) }.map_err(io)?;
+        Ok(Self {
+            path: path.to_owned(),
+            map,
+        })
+    }
+
+    fn mcap_err(&self, source: mcap::McapError) -> ReadError {
+        ReadError::Mcap {
+            path: self.path.clone(),
+            source,
+        }
+    }
+
+    /// Every readable message in file order; a truncated tail ends the stream.
+    pub fn messages(&self) -> Result<impl Iterator<Item = mcap::Message<'static>> + '_, ReadError> {
+        let stream =
+            mcap::MessageStream::new_with_options(&self.map, enum_set!(Options::IgnoreEndMagic))
+                .map_err(|e| self.mcap_err(e))?;
+        Ok(stream.map_while(Result::ok))
+    }
+
+    /// The summary and counts.
+    pub fn info(&self) -> Result<EpisodeInfo, ReadError> {
+        let summary = mcap::Summary::read(&self.map).ok().flatten();
+        let mut info = EpisodeInfo {
+            complete: summary.is_some(),
+            summary: BTreeMap::new(),
+            messages: BTreeMap::new(),
+            span_unix_ns: (0, 0),
+        };
+        if let Some(s) = &summary {
+            for index in s
+                .metadata_indexes
+                .iter()
+                .filter(|i| i.name == SUMMARY_METADATA)
+            {
+                if let Ok(m) = mcap::read::metadata(&self.map, index) {
+                    info.summary = m.metadata;
+                }
+            }
+        }
+        let (mut first, mut last) = (u64::MAX, 0);
+        for m in self.messages()? {
+            *info.messages.entry(m.channel.topic.clone()).or_default() += 1;
+            first = first.min(m.log_time);
+            last = last.max(m.log_time);
+        }
+        if first <= last {
+            info.span_unix_ns = (first, last);
+        }
+        Ok(info)
+    }
+
+    /// Rewrites every readable message into a complete file at `out` (with index and summary).
+    pub fn recover(&self, out: &Path) -> Result<u64, ReadError> {
+        self.copy_to(out, |n| {
+            let mut meta = BTreeMap::new();
+            meta.insert("recovered_from".to_owned(), self.path.display().to_string());
+            meta.insert("messages".to_owned(), n.to_string());
+            meta
+        })
+    }
+
+    /// Rewrites the episode into `out` with `extra` added to its summary (e.g. what a demo was).
+    pub fn with_summary(
+        &self,
+        out: &Path,
+        extra: &BTreeMap<String, String>,
+    ) -> Result<u64, ReadError> {
+        let mut summary = self.info()?.summary;
+        summary.extend(extra.iter().map(|(k, v)| (k.clone(), v.clone())));
+        self.copy_to(out, |_| summary)
+    }
+
+    /// Copies every readable message into `out`, then the summary `summary(messages)`.
+    fn copy_to(
+        &self,
+        out: &Path,
+        summary: impl FnOnce(u64) -> BTreeMap<String, String>,
+    ) -> Result<u64, ReadError> {
+        let io = |source| ReadError::Io {
+            path: out.to_owned(),
+            source,
+        };
+        let file = std::fs::File::create(out).map_err(io)?;
+        let mut writer =
+            mcap::Writer::new(std::io::BufWriter::new(file)).map_err(|e| self.mcap_err(e))?;
+        let mut n = 0;
+        for m in self.messages()? {
+            writer.write(&m).map_err(|e| self.mcap_err(e))?;
+            n += 1;
+        }
+        writer
+            .write_metadata(&mcap::records::Metadata {
+                name: SUMMARY_METADATA.to_owned(),
+                metadata: summary(n),
+            })
+            .map_err(|e| self.mcap_err(e))?;
+        writer.finish().map_err(|e| self.mcap_err(e))?;
+        Ok(n)
+    }
+
+    /// The JSON messages of `topic`, decoded as `T` (undecodable ones are skipped).
+    pub fn json<T: serde::de::DeserializeOwned>(&self, topic: &str) -> Result<Vec<T>, ReadError> {
+        Ok(self
+            .messages()?
+            .filter(|m| m.channel.topic == topic)
+            .filter_map(|m| serde_json::from_slice(&m.data).ok())
+            .collect())
+    }
+}

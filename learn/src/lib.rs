@@ -1,0 +1,18 @@
+//! flowrt's offline toolchain, above the services: demonstrations ([`demos`], robot and human),
+//! the metadata a demo episode carries ([`meta`]), the dataset loader ([`dataset`]), training
+//! ([`train`]) and closed-loop evaluation ([`eval`]).
+//!
+//! A demo episode is a recording in flowrt-recorder's format (one MCAP file per episode) whose
+//! summary metadata also names the task, scenario, seed, embodiment, behaviour, instruction and
+//! whether it succeeded ([`meta::EpisodeMeta`]).
+
+pub mod dataset;
+pub mod demos;
+pub mod eval;
+pub mod human;
+pub mod human_masks;
+pub mod meta;
+pub mod train;
+
+pub use dataset::{DatasetError, Episode, LoadOptions, Step, load};
+pub use meta::{Embodiment, EpisodeMeta, instruction, task_labels};

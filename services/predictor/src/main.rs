@@ -1,0 +1,25 @@
+//! flowrt-predictor: the object-flow predictor π_f as a service (see `flowrt_predictor`).
+//!
+//! `flowrt-predictor [--config flowrt.toml]`: prints `flowrt-predictor ready` once warmed up, and
+//! `flowrt-predictor summary ...` (counts and latency percentiles) when SIGTERM or SIGINT stops it.
+
+use std::process::ExitCode;
+
+use flowrt_infer::ServiceError;
+use flowrt_predictor::model::FlowModel;
+use flowrt_predictor::service;
+use flowrt_runtime::lifecycle::{self, Service};
+
+fn main() -> ExitCode {
+    let service = Service::new("flowrt-predictor", "predictor").about(
+        "flowrt's object-flow predictor π_f: frames and instruction in, predicted masks out",
+    );
+    lifecycle::main(service, |process| {
+        let model =
+            FlowModel::configure(process.config()).map_err(|source| ServiceError::Model {
+                section: "predictor",
+                source,
+            })?;
+        Ok::<_, ServiceError>(service::run(process, model)?)
+    })
+}

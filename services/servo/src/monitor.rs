@@ -1,0 +1,153 @@
+//! The servo's normal thread: starts the servo thread, then turns its records into logs,
+//! histograms, health reports and program restarts until it ends.
+
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
+use std::time::{Duration, Instant};
+
+use flowrt_runtime::lifecycle::Process;
+use flowrt_runtime::msg::{EventKind, Reason, ServoEvent};
+use flowrt_runtime::robot_program;
+use rtrb::RingBuffer;
+
+use super::record::{RING_CAPACITY, Record};
+use super::startup::{Endpoints, IO_TIMEOUT};
+use super::stats::{Stats, Summary};
+use super::{ServoError, bus_thread, servo_loop};
+
+/// How often the summary is logged and the health status updated.
+const SUMMARY_EVERY: Duration = Duration::from_secs(1);
+/// How often the ring is drained.
+const DRAIN_EVERY: Duration = Duration::from_millis(10);
+/// Least time between two uploads of the servo program.
+const UPLOAD_EVERY: Duration = Duration::from_secs(2);
+
+/// Runs the servo until `stop` is set (SIGTERM/SIGINT) and the arm has stopped; returns what it
+/// counted. Call it from the main thread.
+pub fn run(process: &mut Process) -> Result<Summary, ServoError> {
+    let cfg = process.config().clone();
+    let cfg = &cfg;
+    let stop = process.stop().flag();
+    let ep = Endpoints::from_config(&cfg.robot)?;
+    let (producer, mut consumer) = RingBuffer::<Record>::new(RING_CAPACITY);
+    let dropped = Arc::new(AtomicU64::new(0));
+    let thread_cfg = cfg.clone();
+    let thread_dropped = Arc::clone(&dropped);
+    let bus_done = Arc::new(AtomicBool::new(false));
+    let (outbox, inbox, bus) = bus_thread::start(cfg.bus.namespace.clone(), Arc::clone(&bus_done))?;
+    let servo = std::thread::Builder::new()
+        .name("flowrt-servo".into())
+        .spawn(move || {
+            servo_loop::run(
+                &thread_cfg,
+                ep,
+                stop,
+                producer,
+                thread_dropped,
+                inbox,
+                outbox,
+            )
+        })
+        .map_err(|source| ServoError::Spawn {
+            what: "servo",
+            source,
+        })?;
+    let mut monitor = Monitor {
+        process,
+        stats: Stats::new("other"),
+        script: ep.script,
+        last_upload: None,
+    };
+    let mut last_summary = Instant::now();
+    loop {
+        let finished = servo.is_finished();
+        while let Ok(record) = consumer.pop() {
+            monitor.handle(&record);
+        }
+        if finished {
+            break;
+        }
+        if last_summary.elapsed() >= SUMMARY_EVERY {
+            last_summary = Instant::now();
+            monitor.report(dropped.swap(0, Ordering::Relaxed));
+        }
+        monitor.process.health().watchdog();
+        std::thread::sleep(DRAIN_EVERY);
+    }
+    let result = servo.join().map_err(|_| ServoError::Panicked)?;
+    // The servo thread is gone: let the bus thread drain what it left and end.
+    bus_done.store(true, Ordering::Release);
+    bus.join().map_err(|_| ServoError::Panicked)?;
+    monitor.stats.dropped(dropped.swap(0, Ordering::Relaxed));
+    let summary = monitor.stats.summary();
+    result.map(|_| summary)
+}
+
+struct Monitor<'p> {
+    process: &'p mut Process,
+    stats: Stats,
+    script: std::net::SocketAddr,
+    last_upload: Option<Instant>,
+}
+
+impl Monitor<'_> {
+    fn handle(&mut self, record: &Record) {
+        self.stats.record(record);
+        match *record {
+            Record::Ready {
+                pose,
+                fifo_priority,
+                ..
+            } => {
+                if fifo_priority > 0 {
+                    self.stats.set_sched("fifo");
+                }
+                tracing::info!(?pose, fifo_priority, "holding the pose; taking chunks");
+                self.process.ready("");
+            }
+            Record::Event(e) => log_event(&e),
+            Record::ProgramNeeded => self.restart_program(),
+            Record::Reconnected { attempts } => {
+                tracing::info!(
+                    attempts,
+                    "RTDE link back; motion resumes on fresh state and a fresh chunk"
+                );
+            }
+            Record::Tick(_) => {}
+        }
+    }
+
+    /// Sends the servo program again (a protective stop ended it), at most every few seconds.
+    fn restart_program(&mut self) {
+        if self.last_upload.is_some_and(|t| t.elapsed() < UPLOAD_EVERY) {
+            return;
+        }
+        self.last_upload = Some(Instant::now());
+        match robot_program::upload(self.script, IO_TIMEOUT) {
+            Ok(()) => tracing::info!("servo program sent again after the stop was cleared"),
+            Err(e) => tracing::warn!("restarting the servo program: {e}"),
+        }
+    }
+
+    fn report(&mut self, dropped: u64) {
+        self.stats.dropped(dropped);
+        let summary = self.stats.summary();
+        tracing::info!("{summary}");
+        self.process.health().status(&summary.to_string());
+    }
+}
+
+fn log_event(e: &ServoEvent) {
+    let kind = EventKind::try_from(e.kind);
+    let reason = Reason::try_from(e.reason);
+    let (kind, reason, chunk, value) = (kind.ok(), reason.ok(), e.chunk_id, e.value);
+    match kind {
+        Some(EventKind::Requested | EventKind::Accepted) => {
+            tracing::debug!(?kind, chunk, value, "servo event");
+        }
+        Some(EventKind::Rejected | EventKind::Fault | EventKind::Overrun) => {
+            tracing::warn!(?kind, ?reason, chunk, value, "servo event");
+        }
+        _ => tracing::info!(?kind, ?reason, chunk, value, "servo event"),
+    }
+}

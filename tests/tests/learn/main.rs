@@ -1,0 +1,9 @@
+//! The offline toolchain as a user runs it: robot and human demos, training (library and CLI)
+//! and closed-loop evaluation through the real services.
+
+mod demos_human;
+mod demos_robot;
+mod eval_rollout;
+mod eval_success;
+mod train_cli;
+mod train_models;
