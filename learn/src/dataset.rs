@@ -27,46 +27,14 @@ use flowrt_runtime::msg::{self, ACTION_DIM, FrameHeader, PixelFormat};
 use foxglove::Decode;
 use rt_config::{ActionFrame, Rotation};
 
+pub use super::error::DatasetError;
 use super::human_masks::ExternalMasks;
+pub use super::mask::task_mask;
 use super::meta::{Embodiment, EpisodeMeta, task_labels};
 use flowrt_episode::{Channel, ReadError, Recording, json};
-use flowrt_infer::preprocess::{FrameError, Preprocessor};
+use flowrt_infer::preprocess::Preprocessor;
 use flowrt_infer::proprio::{PROPRIO_DIM, StateHistory, tcp_pose};
 use flowrt_runtime::schedule::action::convert_chunk;
-
-/// A demo directory or episode could not be loaded.
-#[derive(Debug, thiserror::Error)]
-pub enum DatasetError {
-    #[error("cannot list demo directory {dir}: {source}")]
-    Dir {
-        dir: PathBuf,
-        source: std::io::Error,
-    },
-    #[error("no demo episodes (*.mcap) in {dirs}; generate some with `flowrt demos --out DIR`")]
-    NoEpisodes { dirs: String },
-    #[error(transparent)]
-    Read(#[from] ReadError),
-    #[error(
-        "{path} has no summary (its recorder died); `flowrt episode recover` it, then add the demo keys"
-    )]
-    Incomplete { path: PathBuf },
-    #[error(
-        "{path} is not a demo episode: its summary lacks `{key}` (record demos with `flowrt demos`)"
-    )]
-    NotADemo { path: PathBuf, key: &'static str },
-    #[error("{path}: summary {key} = {value:?} cannot be read")]
-    BadMeta {
-        path: PathBuf,
-        key: &'static str,
-        value: String,
-    },
-    #[error("{path}: {detail}")]
-    Image { path: PathBuf, detail: String },
-    #[error("{path}: {source}")]
-    Frame { path: PathBuf, source: FrameError },
-    #[error("{path} has no agent-view frames")]
-    NoFrames { path: PathBuf },
-}
 
 /// What to load and at which sizes.
 #[derive(Debug, Clone, PartialEq)]
@@ -339,42 +307,6 @@ fn normalise(
             source,
         })?;
     Ok(out)
-}
-
-/// The union of `labels`' pixels in a label image, area-averaged to `(h, w)` and thresholded at
-/// half a cell.
-pub fn task_mask(
-    image: &[u8],
-    width: usize,
-    height: usize,
-    labels: &[u8],
-    hw: (usize, usize),
-) -> Vec<f32> {
-    let (mh, mw) = hw;
-    let mut out = vec![0.0; mh * mw];
-    for (my, row) in out.chunks_mut(mw).enumerate() {
-        let (y0, y1) = (
-            my * height / mh,
-            ((my + 1) * height / mh).max(my * height / mh + 1),
-        );
-        for (mx, cell) in row.iter_mut().enumerate() {
-            let (x0, x1) = (
-                mx * width / mw,
-                ((mx + 1) * width / mw).max(mx * width / mw + 1),
-            );
-            let mut hits = 0usize;
-            for y in y0..y1.min(height) {
-                let line = &image[y * width..(y + 1) * width];
-                hits += line[x0..x1.min(width)]
-                    .iter()
-                    .filter(|v| labels.contains(v))
-                    .count();
-            }
-            let area = (y1 - y0) * (x1 - x0);
-            *cell = if 2 * hits >= area { 1.0 } else { 0.0 };
-        }
-    }
-    out
 }
 
 /// Reads one episode into steps.

@@ -12,7 +12,8 @@
 use std::io::BufReader;
 use std::path::{Path, PathBuf};
 
-use super::dataset::{DatasetError, task_mask};
+use super::error::DatasetError;
+use super::mask::task_mask;
 
 /// The mask directory of one episode.
 #[derive(Debug, Clone, PartialEq)]

@@ -8,9 +8,11 @@
 
 pub mod dataset;
 pub mod demos;
+mod error;
 pub mod eval;
 pub mod human;
 pub mod human_masks;
+mod mask;
 pub mod meta;
 pub mod train;
 

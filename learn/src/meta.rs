@@ -7,7 +7,7 @@ use std::str::FromStr;
 
 use flowrt_world::Task;
 
-use super::dataset::DatasetError;
+use super::error::DatasetError;
 
 /// Who moved the objects.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]

@@ -99,7 +99,7 @@ struct Report {
 }
 
 /// The bus ports the observer reads.
-struct Ports {
+struct Subscriptions {
     flow: flowrt_runtime::bus::SliceSubscriber<FlowHeader>,
     actions: flowrt_runtime::bus::Subscriber<msg::ActionChunk>,
     events: flowrt_runtime::bus::Subscriber<msg::ServoEvent>,
@@ -124,7 +124,7 @@ struct Tracker {
 
 impl Tracker {
     /// Reads everything pending; records samples only once a chunk was accepted.
-    fn drain(&mut self, ports: &Ports, seen: &mut Observed) -> Result<()> {
+    fn drain(&mut self, ports: &Subscriptions, seen: &mut Observed) -> Result<()> {
         let measuring = self.first_accept.is_some();
         while let Some(f) = ports.flow.receive()? {
             let h = *f.header();
@@ -228,7 +228,13 @@ fn main() -> Result<()> {
     // Stopped by SIGTERM once measured; --seconds only bounds a run the harness left behind.
     let backstop_s = (STARTUP + STOP_WAIT).as_secs_f64() + args.seconds;
     let mut up = Command::new(bin_dir.join("flowrt"))
-        .args(["up", "--verbose", "--seconds", &backstop_s.to_string(), "--config"])
+        .args([
+            "up",
+            "--verbose",
+            "--seconds",
+            &backstop_s.to_string(),
+            "--config",
+        ])
         .arg(&config)
         .env(flowrt_up::SUMMARY_DIR_ENV, dir.path())
         .stdout(Stdio::null())
@@ -245,7 +251,7 @@ fn main() -> Result<()> {
         .namespace(&namespace)
         .name("e2e-observer")
         .create()?;
-    let ports = Ports {
+    let ports = Subscriptions {
         flow: bus.slice_subscriber::<FlowHeader>(topic::FLOW).create()?,
         actions: bus.subscriber(topic::ACTIONS).create()?,
         events: bus.subscriber(topic::SERVO_EVENTS).create()?,

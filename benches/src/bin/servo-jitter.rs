@@ -5,7 +5,7 @@
 //! once more with SCHED_FIFO; the top level holds the FIFO run when there is one, and `runs` both.
 //!
 //! `cargo run --release -p flowrt-benches --bin servo-jitter -- --seconds 10 --json servo.json`
-//! (build the binaries first: `cargo build --release -p flowrt-services --bin flowrt-servo --bin flowrt-ursim`).
+//! (build the binaries first: `cargo build --release -p flowrt-servo -p flowrt-ursim`).
 
 use std::path::PathBuf;
 use std::time::Duration;

@@ -89,7 +89,7 @@ fn episode_config(base: &Config, spec: &EpisodeSpec, rec_dir: &Path) -> anyhow::
 }
 
 /// The bus ports of the expert.
-struct Ports {
+struct ExpertTopics {
     state: Subscriber<RobotState>,
     world: Subscriber<WorldState>,
     requests: Subscriber<InferRequest>,
@@ -164,7 +164,7 @@ impl Drop for Services {
 /// Waits until the servo publishes states, the camera world states, and the recorder has opened
 /// its episode file; None when the supervisor ended first (a service failed to start).
 fn wait_ready(
-    ports: &Ports,
+    ports: &ExpertTopics,
     services: &Services,
     rec_dir: &Path,
 ) -> anyhow::Result<Option<(RobotState, WorldState)>> {
@@ -207,7 +207,7 @@ pub fn record(base: &Config, spec: &EpisodeSpec) -> anyhow::Result<EpisodeResult
         .namespace(&cfg.bus.namespace)
         .name("flowrt-demos")
         .create()?;
-    let ports = Ports {
+    let ports = ExpertTopics {
         state: bus.subscriber(topic::ROBOT_STATE).create()?,
         world: bus.subscriber(topic::SIM_WORLD).create()?,
         requests: bus.subscriber(topic::INFER_REQUEST).create()?,

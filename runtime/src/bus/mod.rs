@@ -39,6 +39,8 @@ mod loss;
 mod port;
 mod slice;
 
+use std::sync::Arc;
+
 use std::time::Duration;
 
 use iceoryx2::prelude::*;
@@ -81,8 +83,10 @@ impl BusBuilder {
         // iceoryx2 warns on stderr that it runs on its built-in defaults, which is what flowrt
         // wants; keep its own logger to errors unless IOX2_LOG_LEVEL asks for more.
         set_log_level_from_env_or(LogLevel::Error);
-        let node_name = NodeName::new(&self.name)
-            .map_err(|e| BusError::Node(format!("invalid node name {:?}: {e:?}", self.name)))?;
+        let node_name = NodeName::new(&self.name).map_err(|e| BusError::Node {
+            name: self.name.clone(),
+            source: Arc::new(e),
+        })?;
         // flowrt's services handle SIGINT/SIGTERM themselves (the arm stops first).
         let dead_before = count_dead_nodes();
         // Node creation reclaims dead nodes (iceoryx2's default); count them around it.
@@ -90,7 +94,10 @@ impl BusBuilder {
             .name(&node_name)
             .signal_handling_mode(SignalHandlingMode::Disabled)
             .create::<ipc::Service>()
-            .map_err(|e| BusError::Node(format!("{e:?}")))?;
+            .map_err(|e| BusError::Node {
+                name: self.name.clone(),
+                source: Arc::new(e),
+            })?;
         node.try_cleanup_dead_nodes();
         let reclaimed_dead_nodes = dead_before.saturating_sub(count_dead_nodes());
         Ok(Bus {
@@ -172,7 +179,7 @@ impl Bus {
         let full = format!("{}/{}", self.namespace, topic.name);
         ServiceName::new(&full).map_err(|e| BusError::Open {
             topic: full,
-            reason: format!("{e:?}"),
+            source: Arc::new(e),
         })
     }
 
@@ -225,7 +232,7 @@ fn wait_on(
     listener
         .timed_wait(|_| {}, timeout)
         .map(|n| n > 0)
-        .map_err(|e| BusError::Wait(format!("{e:?}")))
+        .map_err(|e| BusError::Wait(Arc::new(e)))
 }
 
 #[cfg(test)]

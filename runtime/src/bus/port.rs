@@ -101,7 +101,7 @@ impl<T: Message> Publisher<T> {
     pub fn send(&self, value: T) -> Result<Stamp, BusError> {
         let mut sample = self.raw.loan_uninit().map_err(|e| BusError::Loan {
             topic: self.name.clone(),
-            reason: format!("{e:?}"),
+            source: std::sync::Arc::new(e),
         })?;
         let seq = self.seq.get() + 1;
         self.seq.set(seq);
@@ -113,7 +113,7 @@ impl<T: Message> Publisher<T> {
             .send()
             .map_err(|e| BusError::Send {
                 topic: self.name.clone(),
-                reason: format!("{e:?}"),
+                source: std::sync::Arc::new(e),
             })?;
         notify(&self.notifier);
         Ok(stamp)
@@ -129,7 +129,7 @@ impl<T: Message> Publisher<T> {
     pub fn update_connections(&self) -> Result<(), BusError> {
         self.raw.update_connections().map_err(|e| BusError::Send {
             topic: self.name.clone(),
-            reason: format!("{e:?}"),
+            source: std::sync::Arc::new(e),
         })
     }
 }
@@ -218,7 +218,7 @@ impl<T: Message> Subscriber<T> {
     pub fn receive(&self) -> Result<Option<Received<T>>, BusError> {
         let sample = self.raw.receive().map_err(|e| BusError::Receive {
             topic: self.name.clone(),
-            reason: format!("{e:?}"),
+            source: std::sync::Arc::new(e),
         })?;
         Ok(sample.map(|sample| {
             let publisher = sample.header().publisher_id();

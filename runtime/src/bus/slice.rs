@@ -98,7 +98,7 @@ impl<H: Header> SlicePublisher<H> {
             .loan_slice_uninit(len)
             .map_err(|e| BusError::Loan {
                 topic: self.name.clone(),
-                reason: format!("{e:?}"),
+                source: std::sync::Arc::new(e),
             })?;
         // SAFETY: the slice lies in a shared-memory segment mapped from a file: every byte holds
         // a defined value (zeroed by the kernel, or left by an earlier sample), and u8 has no
@@ -141,7 +141,7 @@ impl<H: Header> Loan<'_, H> {
         let header = *self.sample.user_header();
         self.sample.send().map_err(|e| BusError::Send {
             topic: p.name.clone(),
-            reason: format!("{e:?}"),
+            source: std::sync::Arc::new(e),
         })?;
         notify(&p.notifier);
         Ok(header)
@@ -222,7 +222,7 @@ impl<H: Header> SliceSubscriber<H> {
     pub fn receive(&self) -> Result<Option<ReceivedSlice<H>>, BusError> {
         let sample = self.raw.receive().map_err(|e| BusError::Receive {
             topic: self.name.clone(),
-            reason: format!("{e:?}"),
+            source: std::sync::Arc::new(e),
         })?;
         Ok(sample.map(|sample| {
             let publisher = sample.header().publisher_id();

@@ -42,7 +42,7 @@ mod scheduler;
 
 pub use compose::{compose, delta_rotation};
 pub use config::ScheduleConfig;
-pub use history::StateHistory;
+pub use history::{History, Interpolate, StateHistory};
 pub use latency::LatencyEstimate;
 pub use plan::{Plan, Rejection, Waypoint, plan_chunk};
 pub use scheduler::{Command, MAX_EVENTS_PER_TICK, Scheduler, TickOutput};

@@ -45,7 +45,7 @@ pub enum CameraError {
         io: std::io::Error,
     },
     #[error(
-        "cameras.{camera}: {device} is a V4L2 device, but this flowrt-camera was built without V4L2 support; rebuild with `cargo build --release --workspace --features flowrt-services/v4l2` (its bindings need libclang: apt-get install libclang-dev)"
+        "cameras.{camera}: {device} is a V4L2 device, but this flowrt-camera was built without V4L2 support; rebuild with `cargo build --release --features flowrt-camera/v4l2` (its bindings need libclang: apt-get install libclang-dev)"
     )]
     NoV4l2 {
         camera: &'static str,

@@ -22,6 +22,7 @@
 pub mod convert;
 pub mod drive;
 pub mod error;
+pub mod grab;
 pub mod replay;
 pub mod service;
 pub mod source;
@@ -30,7 +31,7 @@ pub mod stats;
 pub mod synthetic;
 // V4L2 needs libclang at build time (bindgen in the v4l crate), so it is a feature: the default
 // build needs nothing but the Rust toolchain, and a camera PC builds with `--features
-// flowrt-services/v4l2`.
+// flowrt-camera/v4l2`.
 #[cfg(feature = "v4l2")]
 pub mod v4l2;
 #[cfg(not(feature = "v4l2"))]

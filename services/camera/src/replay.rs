@@ -23,7 +23,7 @@ use std::path::{Path, PathBuf};
 use foxglove::Decode;
 
 use super::error::CameraError;
-use super::source::Grab;
+use super::grab::Grab;
 use flowrt_episode::{Channel, Recording};
 
 /// The index's file name inside a recording directory.

@@ -13,8 +13,9 @@ use flowrt_runtime::time::{NS_PER_S, PeriodicTimer, now_ns};
 use rt_config::Backend;
 
 use super::error::CameraError;
+use super::grab::Grab;
 use super::replay::Replay;
-use super::source::{Grab, Source};
+use super::source::Source;
 use super::stall::{StallState, StallWatch};
 use super::stats::{Stats, ViewStats};
 use super::synthetic::SyntheticWorld;

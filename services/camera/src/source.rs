@@ -6,23 +6,10 @@ use std::rc::Rc;
 use flowrt_runtime::msg::CameraId;
 
 use super::error::CameraError;
+use super::grab::Grab;
 use super::replay::Replay;
 use super::synthetic::SyntheticWorld;
 use super::v4l2::V4l2Camera;
-
-/// What one grab gave.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum Grab {
-    /// A frame was written into the destination; `skipped` newer-than-published frames were
-    /// passed over to get the newest.
-    Frame { capture_ns: u64, skipped: u64 },
-    /// The device has no new frame yet.
-    Pending,
-    /// The device delivered a frame that did not convert (logged; counted as dropped).
-    Corrupt,
-    /// A recording played to its end; nothing more will come.
-    Ended,
-}
 
 /// A camera's backend.
 pub enum Source {

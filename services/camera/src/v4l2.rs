@@ -20,7 +20,7 @@ use v4l::{Device, Format};
 
 use super::convert::{ConvertError, mjpeg_to_rgb8, yuyv_to_rgb8};
 use super::error::CameraError;
-use super::source::Grab;
+use super::grab::Grab;
 
 /// Driver buffers in the ring: one being converted, the rest filling.
 const BUFFERS: u32 = 4;

@@ -2,7 +2,7 @@
 //! error that says how to build with it.
 
 use super::error::CameraError;
-use super::source::Grab;
+use super::grab::Grab;
 
 /// No V4L2 device can exist in this build (the type has no values).
 pub enum V4l2Camera {}

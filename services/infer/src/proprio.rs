@@ -6,89 +6,83 @@
 //! frame (m), its orientation as Euler angles (glam's intrinsic XYZ, rad, as the paper's
 //! observation), and the measured gripper width (m).
 
-use std::collections::VecDeque;
-
-use flowrt_runtime::kinematics::Pose;
+use flowrt_runtime::motion::TcpPose;
 use flowrt_runtime::msg::RobotState;
+use flowrt_runtime::schedule::{History, Interpolate};
 use glam::{DQuat, DVec3, EulerRot};
 
 /// Values of one proprioception vector.
 pub const PROPRIO_DIM: usize = 7;
 
 /// The TCP pose a proprioception vector holds.
-pub fn tcp_pose(p: &[f64; PROPRIO_DIM]) -> flowrt_runtime::motion::TcpPose {
-    flowrt_runtime::motion::TcpPose {
+pub fn tcp_pose(p: &[f64; PROPRIO_DIM]) -> TcpPose {
+    TcpPose {
         position_m: DVec3::new(p[0], p[1], p[2]),
         orientation: DQuat::from_euler(EulerRot::XYZ, p[3], p[4], p[5]),
     }
 }
 
+/// One proprioception sample: the TCP pose and the gripper's width.
 #[derive(Debug, Clone, Copy)]
-struct Sample {
-    t_ns: u64,
-    position_m: DVec3,
-    rotation: DQuat,
+struct Proprio {
+    pose: TcpPose,
     gripper_m: f64,
 }
 
-/// The newest robot states, oldest first.
+impl Interpolate for Proprio {
+    /// The pose as [`TcpPose`] blends, the gripper linearly.
+    fn blend(&self, later: &Self, s: f64) -> Self {
+        Proprio {
+            pose: self.pose.blend(&later.pose, s),
+            gripper_m: self.gripper_m + (later.gripper_m - self.gripper_m) * s,
+        }
+    }
+
+    fn is_finite(&self) -> bool {
+        self.pose.is_finite() && self.gripper_m.is_finite()
+    }
+}
+
+/// The newest robot states, as proprioception.
 #[derive(Debug)]
 pub struct StateHistory {
-    samples: VecDeque<Sample>,
-    capacity: usize,
+    states: History<Proprio>,
 }
 
 impl StateHistory {
     /// Keeps the last `capacity` states (500 per second of history at 500 Hz).
     pub fn new(capacity: usize) -> Self {
-        let capacity = capacity.max(1);
         Self {
-            samples: VecDeque::with_capacity(capacity),
-            capacity,
+            states: History::new(capacity, 0),
         }
     }
 
     /// Adds a state (by its `host_ns`); one older than the newest held restarts the history.
     pub fn push(&mut self, state: &RobotState) {
-        if self.samples.back().is_some_and(|b| state.host_ns < b.t_ns) {
-            self.samples.clear();
+        if self.states.newest().is_some_and(|(t, _)| state.host_ns < t) {
+            self.states.clear();
         }
-        if self.samples.len() == self.capacity {
-            self.samples.pop_front();
-        }
-        let pose = Pose::from_ur(&state.tcp_pose);
-        self.samples.push_back(Sample {
-            t_ns: state.host_ns,
-            position_m: pose.position_m,
-            rotation: pose.rotation,
-            gripper_m: state.gripper_width_m,
-        });
+        self.states.push(
+            state.host_ns,
+            Proprio {
+                pose: TcpPose::from_ur(state.tcp_pose),
+                gripper_m: state.gripper_width_m,
+            },
+        );
     }
 
     /// Whether no state arrived yet.
     pub fn is_empty(&self) -> bool {
-        self.samples.is_empty()
+        self.states.is_empty()
     }
 
     /// The proprioception at `t_ns`, interpolated between the states around it; held at the
     /// oldest or newest state outside the history. None without any state.
     pub fn at(&self, t_ns: u64) -> Option<[f64; PROPRIO_DIM]> {
-        let after = self.samples.partition_point(|s| s.t_ns < t_ns);
-        let (a, b) = match after {
-            0 => (self.samples.front()?, self.samples.front()?),
-            i if i == self.samples.len() => (self.samples.back()?, self.samples.back()?),
-            i => (&self.samples[i - 1], &self.samples[i]),
-        };
-        let span = b.t_ns.saturating_sub(a.t_ns);
-        let u = if span == 0 {
-            0.0
-        } else {
-            (t_ns.saturating_sub(a.t_ns) as f64 / span as f64).clamp(0.0, 1.0)
-        };
-        let p = a.position_m.lerp(b.position_m, u);
-        let (rx, ry, rz) = a.rotation.slerp(b.rotation, u).to_euler(EulerRot::XYZ);
-        let g = a.gripper_m + (b.gripper_m - a.gripper_m) * u;
-        Some([p.x, p.y, p.z, rx, ry, rz, g])
+        let Proprio { pose, gripper_m } = self.states.at_or_nearest(t_ns)?;
+        let p = pose.position_m;
+        let (rx, ry, rz) = pose.orientation.to_euler(EulerRot::XYZ);
+        Some([p.x, p.y, p.z, rx, ry, rz, gripper_m])
     }
 }
 

@@ -40,7 +40,7 @@ pub enum StartError {
     },
 }
 
-struct Ports {
+struct Subscriptions {
     agent: SliceSubscriber<FrameHeader>,
     hand: SliceSubscriber<FrameHeader>,
     masks: SliceSubscriber<FrameHeader>,
@@ -51,7 +51,7 @@ struct Ports {
     requests: Subscriber<msg::InferRequest>,
 }
 
-impl Ports {
+impl Subscriptions {
     fn open(bus: &Bus) -> Result<Self, BusError> {
         Ok(Self {
             agent: bus.slice_subscriber(topic::FRAMES_AGENT).create()?,
@@ -162,7 +162,7 @@ impl<'c> Recorder<'c> {
         self.write(|w| w.write_image(channel, image, now_ns(), h.capture_ns));
     }
 
-    fn summary(&self, ports: &Ports) -> BTreeMap<String, String> {
+    fn summary(&self, ports: &Subscriptions) -> BTreeMap<String, String> {
         let mut s = BTreeMap::new();
         let w = &self.cfg.world;
         s.insert("task".to_owned(), w.task.to_string());
@@ -200,7 +200,7 @@ impl<'c> Recorder<'c> {
         s
     }
 
-    fn finish_episode(&mut self, ports: &Ports) {
+    fn finish_episode(&mut self, ports: &Subscriptions) {
         let summary = self.summary(ports);
         if let Some(writer) = self.writer.take() {
             match writer.finish(&summary) {
@@ -249,7 +249,7 @@ pub fn run(process: &mut Process) -> Result<Report, StartError> {
         dir: cfg.recorder.directory.clone(),
         source,
     })?;
-    let ports = Ports::open(bus)?;
+    let ports = Subscriptions::open(bus)?;
     let mut rec = Recorder {
         cfg,
         writer: None,
@@ -313,7 +313,7 @@ pub fn run(process: &mut Process) -> Result<Report, StartError> {
 }
 
 /// Reads everything that arrived since the last drain.
-fn drain(rec: &mut Recorder<'_>, ports: &Ports) {
+fn drain(rec: &mut Recorder<'_>, ports: &Subscriptions) {
     for (channel, sub) in [
         (Channel::FramesAgent, &ports.agent),
         (Channel::FramesHand, &ports.hand),

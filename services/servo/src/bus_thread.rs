@@ -73,8 +73,8 @@ pub fn start(
     let handle = std::thread::Builder::new()
         .name("flowrt-servo-bus".into())
         .spawn(move || {
-            // Ports are not Send: they are opened here, on the thread that uses them.
-            let ports = match Ports::open(&namespace) {
+            // Topics are not Send: they are opened here, on the thread that uses them.
+            let ports = match Topics::open(&namespace) {
                 Ok(ports) => {
                     let _ = opened_tx.send(Ok(()));
                     ports
@@ -106,7 +106,7 @@ pub fn start(
     }
 }
 
-struct Ports {
+struct Topics {
     state: Publisher<RobotState>,
     events: Publisher<ServoEvent>,
     requests: Publisher<InferRequest>,
@@ -115,7 +115,7 @@ struct Ports {
     _bus: Bus,
 }
 
-impl Ports {
+impl Topics {
     fn open(namespace: &str) -> Result<Self, BusError> {
         let bus = Bus::builder()
             .namespace(namespace)

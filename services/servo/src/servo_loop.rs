@@ -35,7 +35,7 @@ const BACKOFF_INITIAL: Duration = Duration::from_millis(100);
 const BACKOFF_MAX: Duration = Duration::from_secs(2);
 
 /// The servo thread's ends of the bus thread's rings: only `rtrb`, which never allocates.
-struct Ports {
+struct Rings {
     inbox: Inbox,
     outbox: Outbox,
 }
@@ -143,7 +143,7 @@ pub(super) fn run(
     let report = flowrt_runtime::lifecycle::apply_rt("servo", &cfg.rt.servo)?;
     let mut recorder = Recorder { ring, dropped };
     let mut client = startup::connect(&ep, &cfg.servo)?;
-    let mut ports = Ports { inbox, outbox };
+    let mut ports = Rings { inbox, outbox };
     let sample = *client.sample();
     let pose = TcpPose::from_ur(sample.actual_tcp_pose);
     let mut tick = ServoTick::new(cfg, pose, sample.program.gripper_width_m)?;
@@ -243,7 +243,7 @@ pub(super) fn run(
     Ok(report.fifo_priority)
 }
 
-fn publish_event(ports: &mut Ports, recorder: &mut Recorder, event: ServoEvent) {
+fn publish_event(ports: &mut Rings, recorder: &mut Recorder, event: ServoEvent) {
     ports.outbox.push(Outbound::Event(event));
     recorder.push(Record::Event(event));
 }

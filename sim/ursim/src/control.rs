@@ -4,7 +4,7 @@
 //! `freeze on|off`, `close`, `refuse on|off`, `counters`, `state`.
 
 use super::line_server::{self, After};
-use super::sim::Sim;
+use super::state::Sim;
 use std::net::TcpStream;
 use std::sync::Arc;
 use std::sync::atomic::Ordering;

@@ -1,7 +1,7 @@
 //! The dashboard server (port 29999): a greeting, then one answer line per command line.
 
 use super::line_server::{self, After};
-use super::sim::Sim;
+use super::state::Sim;
 use flowrt_runtime::rtde::dashboard::GREETING;
 use std::net::TcpStream;
 use std::sync::Arc;

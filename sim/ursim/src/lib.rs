@@ -16,4 +16,6 @@ pub mod program;
 pub mod registers;
 pub mod rtde_server;
 pub mod script_server;
+pub mod session;
 pub mod sim;
+pub mod state;

@@ -13,7 +13,7 @@ use flowrt_runtime::rtde::modes::{RobotMode, SafetyMode};
 use flowrt_ursim::arm::{JointLimits, Workspace};
 use flowrt_ursim::controller::ControllerConfig;
 use flowrt_ursim::faults::Faults;
-use flowrt_ursim::sim::{self, Ports};
+use flowrt_ursim::sim::{self, Listen};
 use std::net::IpAddr;
 use std::process::ExitCode;
 use std::sync::atomic::Ordering;
@@ -159,7 +159,7 @@ fn run(process: &mut Process, cli: Cli) -> Result<Summary> {
             )
         })?,
     };
-    let ports = Ports {
+    let ports = Listen {
         rtde: cli.rtde_port.unwrap_or(robot.rtde_port),
         dashboard: cli.dashboard_port.unwrap_or(robot.dashboard_port),
         script: vec![

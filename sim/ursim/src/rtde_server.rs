@@ -2,95 +2,17 @@
 //! registers, input ownership across clients (IN_USE), and garbage answered and counted.
 
 use super::outputs::Source;
-use super::registers::{Register, parse_register};
-use super::sim::Sim;
+use super::registers::parse_register;
+use super::session::{InputRecipe, Outgoing, OutputRecipe, Session, SessionState, write_loop};
+use super::state::Sim;
 use flowrt_runtime::rtde::{
     DecodeError, Framer, MAX_PACKAGE_LEN, Message, PROTOCOL_VERSION, Recipe, Sender, TextLevel,
-    decode, encode, input_type,
+    decode, input_type,
 };
-use std::io::Write;
 use std::net::{Shutdown, TcpStream};
 use std::sync::atomic::Ordering;
 use std::sync::mpsc;
 use std::sync::{Arc, Mutex};
-use std::time::Instant;
-
-/// One package on its way out, held back until `due` (injected delay).
-pub struct Outgoing {
-    pub due: Instant,
-    pub bytes: Vec<u8>,
-}
-
-/// An output recipe and where each of its fields comes from.
-pub struct OutputRecipe {
-    pub recipe: Recipe,
-    pub sources: Vec<Source>,
-    /// Sent every this many controller periods (500 Hz / 125 Hz = 4 ...).
-    pub every_ticks: u64,
-}
-
-struct InputRecipe {
-    recipe: Recipe,
-    /// `None` for inputs the simulator accepts but does not model (speed slider, outputs).
-    targets: Vec<Option<Register>>,
-}
-
-#[derive(Default)]
-pub struct SessionState {
-    pub started: bool,
-    pub outputs: Vec<OutputRecipe>,
-    inputs: Vec<InputRecipe>,
-}
-
-/// One connected client, shared by its reader thread, its writer thread and the clock.
-pub struct Session {
-    pub id: u64,
-    stream: TcpStream,
-    tx: Mutex<mpsc::Sender<Outgoing>>,
-    pub state: Mutex<SessionState>,
-}
-
-impl Session {
-    /// Queues `bytes` behind the injected delay.
-    pub fn send(&self, sim: &Sim, bytes: Vec<u8>) {
-        let due = Instant::now() + sim.faults().next_delay();
-        if let Ok(tx) = self.tx.lock() {
-            // A closed channel means the writer is gone and the session is ending anyway.
-            let _ = tx.send(Outgoing { due, bytes });
-        }
-    }
-
-    pub fn close(&self) {
-        let _ = self.stream.shutdown(Shutdown::Both);
-    }
-
-    fn reply(&self, sim: &Sim, msg: &Message<'_>) {
-        let mut buf = vec![0u8; MAX_PACKAGE_LEN];
-        match encode(msg, &mut buf) {
-            Ok(n) => {
-                buf.truncate(n);
-                self.send(sim, buf);
-            }
-            Err(e) => tracing::error!(session = self.id, error = %e, "cannot encode a reply"),
-        }
-    }
-
-    pub fn text_message(&self, sim: &Sim, level: TextLevel, message: &str) {
-        let mut end = message.len().min(255);
-        while !message.is_char_boundary(end) {
-            end -= 1;
-        }
-        let message = &message[..end];
-        self.reply(
-            sim,
-            &Message::Text {
-                message,
-                source: "flowrt-ursim",
-                level: level as u8,
-            },
-        );
-    }
-}
 
 /// Serves one accepted connection until it closes.
 pub fn serve(sim: Arc<Sim>, stream: TcpStream) {
@@ -126,19 +48,6 @@ pub fn serve(sim: Arc<Sim>, stream: TcpStream) {
         let _ = s.shutdown(Shutdown::Both);
     }
     tracing::info!(session = id, ?peer, "RTDE client gone");
-}
-
-fn write_loop(mut stream: TcpStream, rx: mpsc::Receiver<Outgoing>) {
-    for out in rx {
-        let now = Instant::now();
-        if out.due > now {
-            std::thread::sleep(out.due - now);
-        }
-        if stream.write_all(&out.bytes).is_err() {
-            let _ = stream.shutdown(Shutdown::Both);
-            return;
-        }
-    }
 }
 
 fn read_loop(sim: &Sim, session: &Session, mut stream: TcpStream) {

@@ -1,7 +1,7 @@
 //! The URScript ports (30001-30003): a program arrives as text; flowrt's servo program is
 //! recognised and emulated, anything else is refused with a text message.
 
-use super::sim::Sim;
+use super::state::Sim;
 use flowrt_runtime::robot_program::SCRIPT;
 use flowrt_runtime::rtde::TextLevel;
 use std::io::{Read, Write};

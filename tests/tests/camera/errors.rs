@@ -25,10 +25,10 @@ fn run(config: &str) -> (std::process::ExitStatus, String) {
 }
 
 /// A default build has no V4L2 (it needs libclang); then the error must say how to get it.
-/// .ci/run also runs these tests on a build with `--features flowrt-services/v4l2`.
+/// .ci/run also runs these tests on a build with `--features flowrt-camera/v4l2`.
 fn built_without_v4l2(stderr: &str) -> bool {
     stderr.contains("built without V4L2 support")
-        && stderr.contains("--features flowrt-services/v4l2")
+        && stderr.contains("--features flowrt-camera/v4l2")
 }
 
 #[test]

@@ -99,17 +99,37 @@ fn the_default_deployment_executes_chunks_rejects_none_and_records_every_topic()
     // Piped, flowrt up prints plain lines: its own start, stop and status lines, a few events;
     // each service's log goes to its file in the log directory the first line names.
     let text = lines.join("\n");
-    assert!(!text.contains('\x1b') && !text.contains('\r'), "escape codes: {text}");
+    assert!(
+        !text.contains('\x1b') && !text.contains('\r'),
+        "escape codes: {text}"
+    );
     assert!(lines.len() < 40, "{} lines for 20 s:\n{text}", lines.len());
     let logs = dir.path().join("logs");
-    assert!(lines[0].contains(&logs.display().to_string()), "{}", lines[0]);
-    for service in ["ursim", "servo", "camera", "predictor", "policy", "recorder"] {
+    assert!(
+        lines[0].contains(&logs.display().to_string()),
+        "{}",
+        lines[0]
+    );
+    for service in [
+        "ursim",
+        "servo",
+        "camera",
+        "predictor",
+        "policy",
+        "recorder",
+    ] {
         let log = std::fs::read_to_string(logs.join(format!("{service}.log")))
             .unwrap_or_else(|e| panic!("{service}.log: {e}"));
         let ready = format!("flowrt-{service} ready");
-        assert!(log.contains(&ready), "{service}.log lacks {ready:?}:\n{log}");
+        assert!(
+            log.contains(&ready),
+            "{service}.log lacks {ready:?}:\n{log}"
+        );
         let summary = format!("flowrt-{service} summary");
-        assert!(log.contains(&summary), "{service}.log lacks {summary:?}:\n{log}");
+        assert!(
+            log.contains(&summary),
+            "{service}.log lacks {summary:?}:\n{log}"
+        );
         assert!(!log.contains('\x1b'), "escape codes in {service}.log");
     }
     // The final status line comes right before the stop.
