@@ -1,6 +1,6 @@
 //! Shared pieces of the fault-injection suite (`tests/tests/fault_*.rs`): a whole `flowrt up`
 //! deployment in a temp dir, the arm as the controller sees it, a stop detector, the iceoryx2
-//! nodes of a namespace, and the reaction-time log the README's table is made from.
+//! nodes of a namespace, and the reaction-time log the table of docs/faults.md is made from.
 
 use std::collections::BTreeMap;
 use std::io::{BufRead, BufReader, Write};

@@ -287,11 +287,14 @@ where
     }
 }
 
-/// Logs and prints `name: error: cause: cause`; exit code 1.
+/// Says `name: error: cause: cause` on stderr (as an error-priority line under systemd); exit
+/// code 1.
 fn fail(name: &str, error: &(dyn Error + 'static)) -> ExitCode {
     let chain = error_chain(error);
-    tracing::error!("{chain}");
-    eprintln!("{name}: {chain}");
+    match logging::Sink::detect() {
+        logging::Sink::Journal => tracing::error!("{chain}"),
+        logging::Sink::Terminal | logging::Sink::Plain => eprintln!("{name}: {chain}"),
+    }
     ExitCode::FAILURE
 }
 

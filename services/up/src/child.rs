@@ -111,6 +111,13 @@ impl Supervised {
         Ok(())
     }
 
+    /// The last `lines` lines of its log file, if it has one.
+    pub fn log_tail(&self, lines: usize) -> Option<String> {
+        let text = std::fs::read_to_string(self.log.as_ref()?).ok()?;
+        let all: Vec<&str> = text.lines().collect();
+        Some(all[all.len().saturating_sub(lines)..].join("\n"))
+    }
+
     /// The child's pid while it runs.
     pub fn pid(&self) -> Option<u32> {
         self.child.as_ref().map(Child::id)

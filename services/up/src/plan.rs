@@ -43,8 +43,7 @@ const fn spec(
 }
 
 /// The services this version of flowrt has, in dependency order, with the condition under which a
-/// deployment needs each. Services still to be built (see the README's status) join this list as
-/// they land.
+/// deployment needs each.
 fn needed(cfg: &Config) -> Vec<ServiceSpec> {
     let mut services = Vec::new();
     if cfg.robot.kind == RobotKind::Sim {

@@ -139,7 +139,14 @@ impl Supervisor {
                 return Ok(());
             }
             if let Some(status) = self.children[i].exited() {
-                anyhow::bail!("{name} exited during start-up ({status}); see its messages above");
+                match self.children[i].log_tail(20) {
+                    Some(tail) => anyhow::bail!(
+                        "{name} exited during start-up ({status}); the end of its log:\n{tail}"
+                    ),
+                    None => anyhow::bail!(
+                        "{name} exited during start-up ({status}); see its messages above"
+                    ),
+                }
             }
             if since.elapsed() > timeout {
                 self.children[i].stop(STOP_GRACE);

@@ -1,4 +1,4 @@
-//! Turns `target/fault-reactions.jsonl` (appended by the fault tests) into the README's table:
+//! Turns `target/fault-reactions.jsonl` (appended by the fault tests) into the table of docs/faults.md:
 //! fault | expected behaviour | test | measured reaction time, the newest line per test, by test.
 //!
 //! `cargo run --release -p flowrt-tests --bin fault-table [FILE]`

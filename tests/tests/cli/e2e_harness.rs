@@ -1,6 +1,6 @@
 //! The end-to-end latency harness, briefly, on a deployment of its own: it measures the running
-//! loop (chunks accepted, every stage sampled) and writes the JSON keys and the plot the README's
-//! performance table is made from.
+//! loop (chunks accepted, every stage sampled) and writes the JSON keys and the plot the
+//! performance table of docs/performance.md is made from.
 
 use flowrt_tests::{command, free_port};
 

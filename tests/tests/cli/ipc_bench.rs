@@ -1,6 +1,6 @@
-//! The IPC harness runs end to end and writes the JSON the README's performance section quotes:
+//! The IPC harness runs end to end and writes the JSON docs/performance.md quotes:
 //! 8 rows (2 transports x 4 sizes) with every percentile field. Timing itself is not asserted
-//! here (a noisy CI machine); the harness's numbers are compared within one run in the README.
+//! here (a noisy CI machine); the harness's numbers are compared within one run in docs/performance.md.
 
 use flowrt_tests::command;
 
