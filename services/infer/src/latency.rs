@@ -6,7 +6,7 @@ use flowrt_runtime::health::Health;
 use hdrhistogram::Histogram;
 
 /// Percentiles of the latencies recorded so far, ms.
-#[derive(Debug, Clone, Copy, Default, PartialEq)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, serde::Serialize)]
 pub struct LatencySummary {
     /// Inferences recorded.
     pub count: u64,

@@ -32,7 +32,7 @@ const REPORT_PERIOD_NS: u64 = 5_000_000_000;
 const STATE_HISTORY: usize = 1000;
 
 /// What the policy did, printed at exit.
-#[derive(Debug, Clone, Copy, Default)]
+#[derive(Debug, Clone, Copy, Default, serde::Serialize)]
 pub struct Summary {
     /// Chunks published.
     pub chunks: u64,

@@ -22,7 +22,7 @@ const IDLE_WAIT: Duration = Duration::from_millis(10);
 const REPORT_PERIOD_NS: u64 = 5_000_000_000;
 
 /// What the predictor did, printed at exit.
-#[derive(Debug, Clone, Copy)]
+#[derive(Debug, Clone, Copy, serde::Serialize)]
 pub struct Summary {
     /// Flows published.
     pub flows: u64,

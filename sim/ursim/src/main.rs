@@ -239,7 +239,6 @@ fn run(process: &mut Process, cli: Cli) -> Result<Summary> {
     };
     let (sim, running) = sim::start(host, &ports, cfg, faults)?;
     let script: Vec<String> = running.script.iter().map(ToString::to_string).collect();
-    let script: Vec<String> = running.script.iter().map(ToString::to_string).collect();
     let mut ready = format!(
         "rtde={} dashboard={} script={}",
         running.rtde,

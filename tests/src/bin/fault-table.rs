@@ -12,7 +12,7 @@ fn main() -> anyhow::Result<()> {
         .unwrap_or_else(flowrt_tests::fault::reactions_path);
     let text = std::fs::read_to_string(&path).map_err(|e| {
         anyhow::anyhow!(
-            "cannot read {}: {e}; run the fault tests first (cargo test --release -p flowrt-tests --test 'fault_*')",
+            "cannot read {}: {e}; run the fault tests first (cargo test --release -p flowrt-tests --test faults)",
             path.display()
         )
     })?;

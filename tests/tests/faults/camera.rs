@@ -311,7 +311,7 @@ fn stale_observations_are_never_executed(
 fn a_stalled_camera_never_gets_stale_chunks_executed() {
     stale_observations_are_never_executed(
         "cam_stall",
-        "fault_camera::a_stalled_camera_never_gets_stale_chunks_executed",
+        "faults/camera.rs: a_stalled_camera_never_gets_stale_chunks_executed",
         Mode::Stalled,
         "camera stall",
     );
@@ -324,7 +324,7 @@ fn a_stalled_camera_never_gets_stale_chunks_executed() {
 fn capture_times_going_backwards_never_get_chunks_executed() {
     stale_observations_are_never_executed(
         "cam_backwards",
-        "fault_camera::capture_times_going_backwards_never_get_chunks_executed",
+        "faults/camera.rs: capture_times_going_backwards_never_get_chunks_executed",
         Mode::Backwards,
         "camera timestamps going backwards",
     );
@@ -338,7 +338,7 @@ fn capture_times_going_backwards_never_get_chunks_executed() {
 fn duplicated_frames_never_get_stale_chunks_executed() {
     stale_observations_are_never_executed(
         "cam_stuck",
-        "fault_camera::duplicated_frames_never_get_stale_chunks_executed",
+        "faults/camera.rs: duplicated_frames_never_get_stale_chunks_executed",
         Mode::Stuck,
         "camera duplicating its last frame",
     );

@@ -273,7 +273,7 @@ fn every_config_rule_fails_check_and_up_with_its_key_and_starts_nothing() {
     }
     Reaction::new(
         "bad config (each rt-config rule)",
-        "fault_configs::every_config_rule_fails_check_and_up_with_its_key_and_starts_nothing",
+        "faults/configs.rs: every_config_rule_fails_check_and_up_with_its_key_and_starts_nothing",
     )
     .expected("the key and the fix named, exit 1, no service started, no bus, no recording")
     .detail(format!("{} rules; refused before start", RULES.len()))
@@ -422,7 +422,7 @@ fn unreadable_and_mismatched_weights_are_named_with_file_and_tensor_and_nothing_
     }
     Reaction::new(
         "unreadable or mismatched weights file",
-        "fault_configs::unreadable_and_mismatched_weights_are_named_with_file_and_tensor_and_nothing_starts",
+        "faults/configs.rs: unreadable_and_mismatched_weights_are_named_with_file_and_tensor_and_nothing_starts",
     )
     .expected("file and tensor named, exit 1, flowrt up starts no service")
     .detail("refused before start")

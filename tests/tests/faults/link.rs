@@ -113,7 +113,7 @@ fn delay_and_jitter_within_the_watchdog_ride_through() {
     println!("state lag added by the delay: {lag_ms:.1} ms");
     Reaction::new(
         "RTDE delay 30 ms + jitter 20 ms",
-        "fault_link::delay_and_jitter_within_the_watchdog_ride_through",
+        "faults/link.rs: delay_and_jitter_within_the_watchdog_ride_through",
     )
     .expected("rides through: no fault, no starvation; reaction = the state lag it adds")
     .measured(0, (lag_ms * 1e6) as u64)
@@ -143,7 +143,7 @@ fn dropped_packages_ride_through_below_the_watchdog_and_stop_the_arm_above_it() 
         |r| assert_eq!(r.sim.control("drop 0"), "ok"),
         Reaction::new(
             "RTDE packages dropped (all, until healed)",
-            "fault_link::dropped_packages_ride_through_below_the_watchdog_and_stop_the_arm_above_it",
+            "faults/link.rs: dropped_packages_ride_through_below_the_watchdog_and_stop_the_arm_above_it",
         )
         .expected("Fault(LinkLost) after servo.watchdog_ms (200 ms) of silence; arm stopped by the program watchdog"),
     );
@@ -162,7 +162,7 @@ fn a_frozen_stream_stops_the_arm_and_motion_resumes_after_the_thaw() {
         |r| assert_eq!(r.sim.control("freeze off"), "ok"),
         Reaction::new(
             "RTDE stream frozen",
-            "fault_link::a_frozen_stream_stops_the_arm_and_motion_resumes_after_the_thaw",
+            "faults/link.rs: a_frozen_stream_stops_the_arm_and_motion_resumes_after_the_thaw",
         )
         .expected("Fault(LinkLost) after servo.watchdog_ms (200 ms) of silence; arm stopped by the program watchdog"),
     );
@@ -187,7 +187,7 @@ fn a_closed_and_refused_link_stops_the_arm_on_the_controller() {
         },
         Reaction::new(
             "RTDE connection closed, reconnection refused",
-            "fault_link::a_closed_and_refused_link_stops_the_arm_on_the_controller",
+            "faults/link.rs: a_closed_and_refused_link_stops_the_arm_on_the_controller",
         )
         .expected("Fault(LinkLost) at once; arm stopped by the program watchdog (200 ms); reconnect with backoff"),
     );

@@ -120,7 +120,7 @@ fn every_kind_of_bad_chunk_is_rejected_with_its_reason_while_the_arm_moves_on() 
     rig.assert_within_limits();
     Reaction::new(
         "misbehaving policy: NaN, inf, huge step, out of workspace, gripper, stale, out of order, short, wrong dt, future, contract",
-        "fault_policy::every_kind_of_bad_chunk_is_rejected_with_its_reason_while_the_arm_moves_on",
+        "faults/policy.rs: every_kind_of_bad_chunk_is_rejected_with_its_reason_while_the_arm_moves_on",
     )
     .expected("each chunk rejected whole with its reason in the next servo tick; motion continues on the valid chunks")
     .measured(0, slowest_ns)
@@ -197,7 +197,7 @@ fn a_flood_of_bad_chunks_neither_starves_the_servo_nor_stops_the_arm() {
     );
     Reaction::new(
         "misbehaving policy: flood of ~1000 bad chunks/s",
-        "fault_policy::a_flood_of_bad_chunks_neither_starves_the_servo_nor_stops_the_arm",
+        "faults/policy.rs: a_flood_of_bad_chunks_neither_starves_the_servo_nor_stops_the_arm",
     )
     .expected("bad chunks rejected with their reasons, valid ones executed, no fault, no starvation; reaction = slowest verdict")
     .measured(0, latency_ns)

@@ -257,7 +257,7 @@ fn service_fault(service: &str) -> &'static str {
 fn a_killed_predictor_starves_the_servo_to_a_stop_and_its_restart_resumes_the_arm() {
     kill_mid_run(
         "predictor",
-        "fault_processes::a_killed_predictor_starves_the_servo_to_a_stop_and_its_restart_resumes_the_arm",
+        "faults/processes.rs: a_killed_predictor_starves_the_servo_to_a_stop_and_its_restart_resumes_the_arm",
         Chunks::Scripted,
     );
 }
@@ -266,7 +266,7 @@ fn a_killed_predictor_starves_the_servo_to_a_stop_and_its_restart_resumes_the_ar
 fn a_killed_camera_starves_the_servo_to_a_stop_and_its_restart_resumes_the_arm() {
     kill_mid_run(
         "camera",
-        "fault_processes::a_killed_camera_starves_the_servo_to_a_stop_and_its_restart_resumes_the_arm",
+        "faults/processes.rs: a_killed_camera_starves_the_servo_to_a_stop_and_its_restart_resumes_the_arm",
         Chunks::Scripted,
     );
 }
@@ -275,7 +275,7 @@ fn a_killed_camera_starves_the_servo_to_a_stop_and_its_restart_resumes_the_arm()
 fn a_killed_policy_starves_the_servo_to_a_stop_and_its_restart_resumes_the_arm() {
     kill_mid_run(
         "policy",
-        "fault_processes::a_killed_policy_starves_the_servo_to_a_stop_and_its_restart_resumes_the_arm",
+        "faults/processes.rs: a_killed_policy_starves_the_servo_to_a_stop_and_its_restart_resumes_the_arm",
         Chunks::Real,
     );
 }
@@ -287,7 +287,7 @@ fn a_killed_policy_starves_the_servo_to_a_stop_and_its_restart_resumes_the_arm()
 /// the controller (flowrt-ursim's control channel) sees it, since no servo publishes meanwhile.
 #[test]
 fn a_killed_servo_is_stopped_by_the_robot_watchdog_and_its_restart_holds_the_pose() {
-    let test = "fault_processes::a_killed_servo_is_stopped_by_the_robot_watchdog_and_its_restart_holds_the_pose";
+    let test = "faults/processes.rs: a_killed_servo_is_stopped_by_the_robot_watchdog_and_its_restart_holds_the_pose";
     let _one = one_at_a_time();
     let mut up = Up::start(
         "servo_kill",

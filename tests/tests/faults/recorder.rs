@@ -160,7 +160,7 @@ fn start(test: &str, recorder: &str) -> (Up, Producer) {
 #[test]
 fn a_killed_recorder_leaves_its_episode_readable_to_the_last_chunk_and_is_restarted_while_chunks_run()
  {
-    let test = "fault_recorder::a_killed_recorder_leaves_its_episode_readable_to_the_last_chunk_and_is_restarted_while_chunks_run";
+    let test = "faults/recorder.rs: a_killed_recorder_leaves_its_episode_readable_to_the_last_chunk_and_is_restarted_while_chunks_run";
     let _one = one_at_a_time();
     let (mut up, mut policy) = start("rec_kill", "chunk_kib = 64");
     let rec = PathBuf::from(&up.config.recorder.directory);
@@ -315,8 +315,7 @@ impl Drop for Tmpfs {
 /// no tmpfs can be mounted (not root). Measured: disk full -> the error in the log.
 #[test]
 fn a_full_disk_stops_recording_with_a_clear_error_while_the_pipeline_runs_on() {
-    let test =
-        "fault_recorder::a_full_disk_stops_recording_with_a_clear_error_while_the_pipeline_runs_on";
+    let test = "faults/recorder.rs: a_full_disk_stops_recording_with_a_clear_error_while_the_pipeline_runs_on";
     let _one = one_at_a_time();
     let disk = match Tmpfs::mount("128m") {
         Ok(disk) => disk,

@@ -31,7 +31,7 @@ fn an_emergency_stop_holds_the_arm_until_released_powered_on_and_a_fresh_chunk_a
     let fault_ns = rig.events[fault_at].t_ns;
     Reaction::new(
         "controller emergency stop",
-        "fault_robot_stop::an_emergency_stop_holds_the_arm_until_released_powered_on_and_a_fresh_chunk_arrives",
+        "faults/robot_stop.rs: an_emergency_stop_holds_the_arm_until_released_powered_on_and_a_fresh_chunk_arrives",
     )
     .expected("Fault(EmergencyStop) in the tick that reads it; arm at rest (controller-side stop)")
     .measured(t0, fault_ns.max(rest_ns))
@@ -92,7 +92,7 @@ fn a_protective_stop_stops_the_arm_and_is_reported() {
     assert_held_after(&rig, fault_ns, "while protective stopped");
     Reaction::new(
         "controller protective stop",
-        "fault_robot_stop::a_protective_stop_stops_the_arm_and_is_reported",
+        "faults/robot_stop.rs: a_protective_stop_stops_the_arm_and_is_reported",
     )
     .expected("Fault(ProtectiveStop) in the tick that reads it; arm at rest (controller-side stop)")
     .measured(t0, fault_ns.max(rest_ns))

@@ -29,7 +29,7 @@ fn missed(up: &Observer, from_ns: u64, to_ns: u64) -> f64 {
 
 #[test]
 fn cpu_stress_on_every_core_causes_no_protective_stop_and_missed_periods_are_counted() {
-    let test = "fault_stress::cpu_stress_on_every_core_causes_no_protective_stop_and_missed_periods_are_counted";
+    let test = "faults/stress.rs: cpu_stress_on_every_core_causes_no_protective_stop_and_missed_periods_are_counted";
     let mut up = Up::start("stress", &[("recorder", "enabled = false")]);
     up.wait_all_ready();
     up.run_for(Duration::from_secs(2), None);
