@@ -22,9 +22,11 @@ Examples:
   flowrt train policy --data demos/task1 --predictor p.safetensors --out policy.safetensors
   flowrt eval --policy policy.safetensors --task 1 --scenario seen --episodes 20";
 
-/// flowrt runs an object-flow-guided manipulation policy on a Universal Robots arm in hard real
-/// time: cameras, an object-flow predictor and a diffusion policy feed a 500 Hz servo over
-/// iceoryx2 shared memory; the servo drives the arm over RTDE (or flowrt-ursim, its simulator).
+/// flowrt: an object-flow-guided manipulation policy on a Universal Robots arm, in hard real time.
+///
+/// Cameras, an object-flow predictor and a diffusion policy feed a 500 Hz servo over iceoryx2
+/// shared memory; the servo drives the arm over RTDE (or flowrt-ursim, its simulator). Each
+/// subcommand has its own --help.
 #[derive(Debug, Parser)]
 #[command(name = "flowrt", version, after_help = EXAMPLES)]
 struct Cli {

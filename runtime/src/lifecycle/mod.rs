@@ -239,7 +239,7 @@ pub fn apply_rt(section: &str, settings: &RtService) -> Result<RtReport, RtError
     Ok(report)
 }
 
-/// No flags beyond [`Args`].
+// No flags beyond `Args` (a doc comment here would become every service's `--help` text).
 #[derive(Debug, clap::Args)]
 struct NoFlags {}
 
@@ -264,10 +264,13 @@ where
     E: Into<Box<dyn Error + Send + Sync>>,
 {
     use clap::FromArgMatches as _;
-    let command = clap::Command::new(service.name)
-        .version(env!("CARGO_PKG_VERSION"))
-        .about(service.about);
-    let matches = F::augment_args(<Args as clap::Args>::augment_args(command)).get_matches();
+    let command = F::augment_args(<Args as clap::Args>::augment_args(clap::Command::new(
+        service.name,
+    )))
+    // After the flags: their structs' doc comments must not become the service's description.
+    .version(env!("CARGO_PKG_VERSION"))
+    .about(service.about);
+    let matches = command.get_matches();
     let parsed =
         Args::from_arg_matches(&matches).and_then(|a| Ok((a, F::from_arg_matches(&matches)?)));
     let (args, flags) = match parsed {

@@ -5,6 +5,7 @@
 mod config;
 mod dependency_rule;
 mod e2e_harness;
+mod help;
 mod ipc_bench;
 mod recorder;
 mod systemd_units;
