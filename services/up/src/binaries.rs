@@ -54,6 +54,9 @@ fn build_command(cargo: &Cargo, cfg: &Config, plan: &Plan, dir: &Path) -> Comman
     if let Some(target) = dir.parent() {
         cmd.arg("--target-dir").arg(target);
     }
+    // With `flowrt` itself, so the services build with the features `cargo run -p flowrt` used
+    // and nothing it built is built again.
+    cmd.args(["-p", "flowrt"]);
     for service in &plan.services {
         cmd.args(["-p", service.binary]);
     }
