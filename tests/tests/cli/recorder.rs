@@ -379,6 +379,41 @@ fn a_killed_recorder_leaves_a_readable_file_that_recover_completes() {
         .filter(|m| m.as_ref().unwrap().channel.topic == "/frames/agent")
         .count();
     assert_eq!(n as u64, readable);
+
+    // Several files at once, as `flowrt episode info recordings/*.mcap` hands them over: one
+    // report each, headed by its path.
+    let both = command("flowrt")
+        .args(["episode", "info"])
+        .arg(&files[0])
+        .arg(&fixed)
+        .output()
+        .unwrap();
+    let text = String::from_utf8_lossy(&both.stdout);
+    assert!(both.status.success(), "{text}");
+    for file in [&files[0], &fixed] {
+        let path = file.display().to_string();
+        assert!(
+            text.lines().any(|l| l == path),
+            "no report of {path}:\n{text}"
+        );
+    }
+    assert_eq!(text.matches("/frames/agent: ").count(), 2, "{text}");
+    let metrics = command("flowrt")
+        .args(["episode", "metrics"])
+        .arg(&fixed)
+        .arg(&fixed)
+        .output()
+        .unwrap();
+    let text = String::from_utf8_lossy(&metrics.stdout);
+    assert!(metrics.status.success(), "{text}");
+    assert_eq!(text.matches("jerkiness: ").count(), 2, "{text}");
+    assert_eq!(
+        text.lines()
+            .filter(|l| *l == fixed.display().to_string())
+            .count(),
+        2,
+        "{text}"
+    );
 }
 
 #[test]
