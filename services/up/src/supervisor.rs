@@ -210,7 +210,9 @@ impl Supervisor {
     /// What changed since the last look and matters (a fault, a rejected chunk, a burst of
     /// missed periods, the task done), each on a line of its own above the status line.
     fn print_events(&mut self) {
-        let events = self.events.update(&statuses(&self.children));
+        let events = self
+            .events
+            .update(&statuses(&self.children), Instant::now());
         for event in events {
             say(&format!("flowrt up: {event}"));
         }
