@@ -32,6 +32,15 @@ pub fn bin(name: &str) -> PathBuf {
     path
 }
 
+/// One real-time test at a time in a harness process: a SCHED_FIFO servo with its simulator (or
+/// a simulator whose timing a test counts) starves a second one on two cores, a fault nobody
+/// injected. Each harness groups the files that used to be test binaries of their own, so their
+/// tests share this lock where they used to run apart. [`servo::Rig`] holds it for its life.
+pub fn exclusive() -> std::sync::MutexGuard<'static, ()> {
+    static ONE: std::sync::Mutex<()> = std::sync::Mutex::new(());
+    ONE.lock().unwrap_or_else(|e| e.into_inner())
+}
+
 /// A TCP port on 127.0.0.1 that was free a moment ago (the OS hands out a fresh one each time).
 pub fn free_port() -> u16 {
     let listener = TcpListener::bind("127.0.0.1:0").expect("binding an ephemeral port on loopback");

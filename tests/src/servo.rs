@@ -62,6 +62,8 @@ pub struct Rig {
     pub summary: std::path::PathBuf,
     _dir: tempfile::TempDir,
     observer: Observer,
+    /// Last, so it is released after the servo and the simulator are gone.
+    _exclusive: std::sync::MutexGuard<'static, ()>,
 }
 
 /// What a servo publishes on one namespace (states, events, requests), recorded as it arrives,
@@ -113,6 +115,7 @@ impl Rig {
         rt_servo: &str,
         ursim_args: &[&str],
     ) -> Rig {
+        let exclusive = crate::exclusive();
         let sim = Ursim::start(ursim_args);
         let namespace = unique_namespace(test);
         // A generous watchdog: a loaded 2-core CI box can stall the simulator for tens of ms.
@@ -147,6 +150,7 @@ impl Rig {
             summary,
             _dir: dir,
             observer,
+            _exclusive: exclusive,
         };
         rig.until(
             Duration::from_secs(30),

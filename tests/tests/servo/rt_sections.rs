@@ -43,6 +43,7 @@ fn config(dir: &tempfile::TempDir, text: &str) -> std::path::PathBuf {
 
 #[test]
 fn the_simulated_controller_runs_its_clock_as_rt_ursim_says() {
+    let _one = flowrt_tests::exclusive();
     let dir = tempfile::tempdir().unwrap();
     let path = config(&dir, "[rt.ursim]\npriority = 70\nrequired = false\n");
     let sim = Ursim::start(&["--config", path.to_str().unwrap()]);
@@ -65,6 +66,7 @@ fn the_simulated_controller_runs_its_clock_as_rt_ursim_says() {
 
 #[test]
 fn the_predictor_applies_its_rt_section_or_says_why_not() {
+    let _one = flowrt_tests::exclusive();
     let dir = tempfile::tempdir().unwrap();
     let toml = format!(
         "[bus]\nnamespace = \"{}\"\n\n[rt.predictor]\npriority = 7\nrequired = false\n",

@@ -82,6 +82,7 @@ fn servo_until(
 
 #[test]
 fn negotiation_picks_the_rate_of_the_controller_generation_and_inputs_are_exclusive() {
+    let _one = flowrt_tests::exclusive();
     let e_series = Ursim::start(&[]);
     let client = connect(&e_series);
     assert_eq!(client.controller_version().major, 5);
@@ -119,6 +120,7 @@ fn negotiation_picks_the_rate_of_the_controller_generation_and_inputs_are_exclus
 
 #[test]
 fn two_seconds_at_500_hz_step_the_timestamp_by_exactly_2_ms() {
+    let _one = flowrt_tests::exclusive();
     let sim = Ursim::start(&[]);
     let mut client = connect(&sim);
     let mut stamps = Vec::with_capacity(2000);
@@ -148,6 +150,7 @@ fn two_seconds_at_500_hz_step_the_timestamp_by_exactly_2_ms() {
 
 #[test]
 fn servol_reaches_a_pose_10_cm_away() {
+    let _one = flowrt_tests::exclusive();
     let sim = Ursim::start(&[]);
     let mut client = connect(&sim);
     start_program(&sim, &mut client);
@@ -181,6 +184,7 @@ fn servol_reaches_a_pose_10_cm_away() {
 
 #[test]
 fn the_watchdog_stops_the_arm_when_commands_stop() {
+    let _one = flowrt_tests::exclusive();
     let sim = Ursim::start(&[]);
     let mut client = connect(&sim);
     start_program(&sim, &mut client);
@@ -225,6 +229,7 @@ fn the_watchdog_stops_the_arm_when_commands_stop() {
 
 #[test]
 fn a_protective_stop_refuses_motion_until_unlocked_through_the_dashboard() {
+    let _one = flowrt_tests::exclusive();
     let sim = Ursim::start(&["--unlock-delay-s", "0.2"]);
     let mut client = connect(&sim);
     start_program(&sim, &mut client);
@@ -287,6 +292,7 @@ fn a_protective_stop_refuses_motion_until_unlocked_through_the_dashboard() {
 
 #[test]
 fn garbage_is_answered_and_counted_while_other_clients_are_served() {
+    let _one = flowrt_tests::exclusive();
     let sim = Ursim::start(&[]);
     let mut good = connect(&sim);
     poll_until(
@@ -330,6 +336,7 @@ static ALLOC: flowrt_runtime::alloc::CountingAllocator = flowrt_runtime::alloc::
 
 #[test]
 fn polling_and_sending_allocate_nothing() {
+    let _one = flowrt_tests::exclusive();
     let sim = Ursim::start(&[]);
     let mut client = connect(&sim);
     start_program(&sim, &mut client);
@@ -360,6 +367,7 @@ fn polling_and_sending_allocate_nothing() {
 
 #[test]
 fn a_silent_link_is_detected_and_the_client_reconnects_with_backoff() {
+    let _one = flowrt_tests::exclusive();
     let sim = Ursim::start(&[]);
     let mut config = ClientConfig::new(sim.rtde);
     config.backoff_initial = Duration::from_millis(20);
@@ -421,6 +429,7 @@ fn a_silent_link_is_detected_and_the_client_reconnects_with_backoff() {
 
 #[test]
 fn dropped_packages_leave_a_gap_of_exactly_that_many_periods() {
+    let _one = flowrt_tests::exclusive();
     let sim = Ursim::start(&[]);
     let mut client = connect(&sim);
     poll_until(
@@ -449,6 +458,7 @@ fn dropped_packages_leave_a_gap_of_exactly_that_many_periods() {
 
 #[test]
 fn a_powered_off_controller_refuses_programs_until_powered_on_through_the_dashboard() {
+    let _one = flowrt_tests::exclusive();
     let sim = Ursim::start(&["--power-off"]);
     let mut client = connect(&sim);
     let mut dash = Dashboard::connect(sim.dashboard, TIMEOUT).expect("the dashboard accepts");
@@ -503,6 +513,7 @@ fn a_powered_off_controller_refuses_programs_until_powered_on_through_the_dashbo
 
 #[test]
 fn other_programs_are_rejected_with_a_text_message() {
+    let _one = flowrt_tests::exclusive();
     let sim = Ursim::start(&[]);
     let mut client = connect(&sim);
     let mut s = TcpStream::connect(sim.script).expect("the script port accepts");
@@ -541,6 +552,7 @@ fn request(stream: &mut TcpStream, msg: &Message<'_>, reply: &mut [u8]) -> usize
 
 #[test]
 fn the_server_tolerates_what_real_clients_do() {
+    let _one = flowrt_tests::exclusive();
     let sim = Ursim::start(&[]);
     let mut s = TcpStream::connect(sim.rtde).expect("the RTDE port accepts");
     s.set_read_timeout(Some(TIMEOUT))
@@ -670,6 +682,7 @@ fn the_server_tolerates_what_real_clients_do() {
 
 #[test]
 fn the_config_file_sets_the_model_the_controller_version_and_the_start_state() {
+    let _one = flowrt_tests::exclusive();
     let dir = tempfile::tempdir().expect("a temporary directory");
     let path = dir.path().join("flowrt.toml");
     let q = [1.0, -1.5, 1.4, -1.2, -1.57, 0.3];
@@ -697,6 +710,7 @@ fn the_config_file_sets_the_model_the_controller_version_and_the_start_state() {
 
 #[test]
 fn oversized_recipes_and_endless_lines_are_refused() {
+    let _one = flowrt_tests::exclusive();
     let sim = Ursim::start(&[]);
     let mut s = TcpStream::connect(sim.rtde).expect("the RTDE port accepts");
     s.set_read_timeout(Some(TIMEOUT))
@@ -731,6 +745,7 @@ fn oversized_recipes_and_endless_lines_are_refused() {
 
 #[test]
 fn injected_delay_holds_every_package_back() {
+    let _one = flowrt_tests::exclusive();
     let sim = Ursim::start(&[]);
     let mut client = connect(&sim);
     poll_until(
