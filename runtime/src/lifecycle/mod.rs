@@ -94,11 +94,6 @@ impl Service {
         self.rt_on_own_thread = true;
         self
     }
-
-    /// The binary's name.
-    pub fn name(&self) -> &'static str {
-        self.name
-    }
 }
 
 /// A service could not start.
@@ -128,7 +123,6 @@ pub struct Process {
     config: Config,
     stop: Stop,
     health: Health,
-    rt: RtReport,
 }
 
 impl Process {
@@ -137,25 +131,19 @@ impl Process {
         logging::init();
         let config = Config::load(args.config.as_deref())?;
         let stop = Stop::install()?;
-        let mut process = Self {
+        let process = Self {
             service,
             config,
             stop,
             health: Health::from_env(),
-            rt: RtReport::default(),
         };
         if !service.rt_on_own_thread {
-            process.rt = process.apply_rt().map_err(|source| StartError::Rt {
+            process.apply_rt().map_err(|source| StartError::Rt {
                 section: service.section,
                 source,
             })?;
         }
         Ok(process)
-    }
-
-    /// The service's name.
-    pub fn name(&self) -> &'static str {
-        self.service.name
     }
 
     /// The effective deployment.
@@ -176,11 +164,6 @@ impl Process {
     /// Readiness, watchdog and status for the process manager.
     pub fn health(&mut self) -> &mut Health {
         &mut self.health
-    }
-
-    /// What `[rt.<section>]` applied (nothing yet for [`Service::rt_on_own_thread`]).
-    pub fn rt(&self) -> &RtReport {
-        &self.rt
     }
 
     /// The service's `[rt.<section>]`.

@@ -50,11 +50,6 @@ impl Stop {
         REQUESTED.load(Ordering::SeqCst)
     }
 
-    /// Asks for a stop from inside the process (as a signal would).
-    pub fn request(self) {
-        REQUESTED.store(true, Ordering::SeqCst);
-    }
-
     /// A bus wait's result, where an interruption by SIGTERM or SIGINT is the wake-up it is (the
     /// loop then sees [`Stop::requested`]) rather than an error.
     pub fn unless_stopping(
