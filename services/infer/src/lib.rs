@@ -14,4 +14,4 @@ pub mod proprio;
 pub mod skips;
 pub mod window;
 
-pub use error::ServiceError;
+pub use error::{ServiceError, serve};

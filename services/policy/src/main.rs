@@ -5,21 +5,13 @@
 
 use std::process::ExitCode;
 
-use flowrt_infer::ServiceError;
 use flowrt_policy::model::PolicyModel;
 use flowrt_policy::service;
-use flowrt_runtime::lifecycle::{self, Service};
+use flowrt_runtime::lifecycle::Service;
 
 fn main() -> ExitCode {
     let service = Service::new("flowrt-policy", "policy").about(
         "flowrt's diffusion policy π_g: views, proprioception and flow in, action chunks out",
     );
-    lifecycle::main(service, |process| {
-        let model =
-            PolicyModel::configure(process.config()).map_err(|source| ServiceError::Model {
-                section: "policy",
-                source,
-            })?;
-        Ok::<_, ServiceError>(service::run(process, model)?)
-    })
+    flowrt_infer::serve(service, "policy", PolicyModel::configure, service::run)
 }

@@ -5,21 +5,13 @@
 
 use std::process::ExitCode;
 
-use flowrt_infer::ServiceError;
 use flowrt_predictor::model::FlowModel;
 use flowrt_predictor::service;
-use flowrt_runtime::lifecycle::{self, Service};
+use flowrt_runtime::lifecycle::Service;
 
 fn main() -> ExitCode {
     let service = Service::new("flowrt-predictor", "predictor").about(
         "flowrt's object-flow predictor π_f: frames and instruction in, predicted masks out",
     );
-    lifecycle::main(service, |process| {
-        let model =
-            FlowModel::configure(process.config()).map_err(|source| ServiceError::Model {
-                section: "predictor",
-                source,
-            })?;
-        Ok::<_, ServiceError>(service::run(process, model)?)
-    })
+    flowrt_infer::serve(service, "predictor", FlowModel::configure, service::run)
 }
