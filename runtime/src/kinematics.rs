@@ -6,15 +6,17 @@
 //! The inverse has the classic eight branches (shoulder x wrist x elbow).
 //!
 //! ```
-//! use flowrt_runtime::kinematics::{Kinematics, Pose, UrModel};
-//! let kin = Kinematics::new(UrModel::Ur5e, Pose::IDENTITY);
+//! use flowrt_runtime::{kinematics::{Kinematics, UrModel}, motion::TcpPose};
+//! let kin = Kinematics::new(UrModel::Ur5e, TcpPose::IDENTITY);
 //! let q = [0.1, -1.2, 1.4, -1.6, -1.5, 0.3];
 //! let pose = kin.forward(&q);
 //! let back = kin.inverse_nearest(&pose, &q).expect("reachable");
 //! assert!(back.iter().zip(q).all(|(a, b)| (a - b).abs() < 1e-9));
 //! ```
 
-use glam::{DMat3, DMat4, DQuat, DVec3, DVec4};
+use glam::{DMat4, DVec3, DVec4};
+
+use crate::motion::TcpPose;
 use std::f64::consts::{FRAC_PI_2, PI, TAU};
 
 /// Which arm: selects the DH table.
@@ -95,62 +97,6 @@ impl DhParams {
     }
 }
 
-/// A rigid pose: position in metres and orientation. UR writes it as `p[x, y, z, rx, ry, rz]`
-/// with a rotation vector; [`Pose::from_ur`] and [`Pose::to_ur`] convert.
-#[derive(Clone, Copy, Debug, PartialEq)]
-pub struct Pose {
-    pub position_m: DVec3,
-    pub rotation: DQuat,
-}
-
-impl Pose {
-    pub const IDENTITY: Pose = Pose {
-        position_m: DVec3::ZERO,
-        rotation: DQuat::IDENTITY,
-    };
-
-    /// From UR's `[x, y, z, rx, ry, rz]` (metres, rotation vector in radians).
-    pub fn from_ur(p: &[f64; 6]) -> Pose {
-        let rv = DVec3::new(p[3], p[4], p[5]);
-        Pose {
-            position_m: DVec3::new(p[0], p[1], p[2]),
-            rotation: DQuat::from_scaled_axis(rv),
-        }
-    }
-
-    /// To UR's `[x, y, z, rx, ry, rz]`; the rotation vector has an angle in [0, pi].
-    pub fn to_ur(&self) -> [f64; 6] {
-        let q = if self.rotation.w < 0.0 {
-            -self.rotation
-        } else {
-            self.rotation
-        };
-        let rv = q.to_scaled_axis();
-        let p = self.position_m;
-        [p.x, p.y, p.z, rv.x, rv.y, rv.z]
-    }
-
-    pub fn to_mat4(&self) -> DMat4 {
-        DMat4::from_rotation_translation(self.rotation, self.position_m)
-    }
-
-    pub fn from_mat4(m: &DMat4) -> Pose {
-        let rotation = DQuat::from_mat3(&DMat3::from_mat4(*m)).normalize();
-        Pose {
-            position_m: m.w_axis.truncate(),
-            rotation,
-        }
-    }
-
-    /// Distance between positions (m) and angle between orientations (rad).
-    pub fn distance(&self, other: &Pose) -> (f64, f64) {
-        (
-            self.position_m.distance(other.position_m),
-            self.rotation.angle_between(other.rotation),
-        )
-    }
-}
-
 /// The eight inverse-kinematics branches; `None` where the branch has no solution.
 pub type IkSolutions = [Option<[f64; 6]>; 8];
 
@@ -164,11 +110,11 @@ pub struct Kinematics {
 
 impl Kinematics {
     /// `tcp_offset` is the TCP in the flange frame (UR's "TCP" setting).
-    pub fn new(model: UrModel, tcp_offset: Pose) -> Self {
+    pub fn new(model: UrModel, tcp_offset: TcpPose) -> Self {
         Self::from_dh(model.dh(), tcp_offset)
     }
 
-    pub fn from_dh(dh: DhParams, tcp_offset: Pose) -> Self {
+    pub fn from_dh(dh: DhParams, tcp_offset: TcpPose) -> Self {
         let tcp = tcp_offset.to_mat4();
         Kinematics {
             dh,
@@ -183,13 +129,13 @@ impl Kinematics {
     }
 
     /// The TCP in the base frame.
-    pub fn forward(&self, q_rad: &[f64; 6]) -> Pose {
-        Pose::from_mat4(&(self.forward_flange(q_rad) * self.tcp))
+    pub fn forward(&self, q_rad: &[f64; 6]) -> TcpPose {
+        TcpPose::from_mat4(&(self.forward_flange(q_rad) * self.tcp))
     }
 
     /// All eight branches for a TCP pose, each joint in (-pi, pi]. Branch index bits:
     /// 0 elbow, 1 wrist, 2 shoulder.
-    pub fn inverse(&self, tcp: &Pose) -> IkSolutions {
+    pub fn inverse(&self, tcp: &TcpPose) -> IkSolutions {
         let t = tcp.to_mat4() * self.tcp_inv;
         let dh = &self.dh;
         let (x6, y6, z6, p6) = (
@@ -249,7 +195,7 @@ impl Kinematics {
 
     /// The branch closest to `q_ref_rad`, each joint moved by whole turns to lie nearest its
     /// reference (UR joints turn +-2 pi, so the nearest equivalent is what the arm would do).
-    pub fn inverse_nearest(&self, tcp: &Pose, q_ref_rad: &[f64; 6]) -> Option<[f64; 6]> {
+    pub fn inverse_nearest(&self, tcp: &TcpPose, q_ref_rad: &[f64; 6]) -> Option<[f64; 6]> {
         self.inverse(tcp)
             .into_iter()
             .flatten()
@@ -281,6 +227,7 @@ pub fn wrap_pi(angle_rad: f64) -> f64 {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use glam::DQuat;
     use rand::{Rng, SeedableRng};
     use rand_chacha::ChaCha8Rng;
 
@@ -290,21 +237,21 @@ mod tests {
     fn zero_pose_matches_published_geometry() {
         for model in MODELS {
             let dh = model.dh();
-            let flange = Kinematics::new(model, Pose::IDENTITY).forward(&[0.0; 6]);
+            let flange = Kinematics::new(model, TcpPose::IDENTITY).forward(&[0.0; 6]);
             let expected = DVec3::new(dh.a2_m + dh.a3_m, -(dh.d4_m + dh.d6_m), dh.d1_m - dh.d5_m);
             assert!(
                 flange.position_m.distance(expected) < 1e-12,
                 "{model:?}: {flange:?}"
             );
         }
-        let ur5e = Kinematics::new(UrModel::Ur5e, Pose::IDENTITY).forward(&[0.0; 6]);
+        let ur5e = Kinematics::new(UrModel::Ur5e, TcpPose::IDENTITY).forward(&[0.0; 6]);
         assert!(
             ur5e.position_m
                 .distance(DVec3::new(-0.8172, -0.2329, 0.0628))
                 < 1e-12
         );
         // At q = 0 the flange faces -y: its z axis points along base -y.
-        let z = ur5e.rotation * DVec3::Z;
+        let z = ur5e.orientation * DVec3::Z;
         assert!(z.distance(DVec3::NEG_Y) < 1e-12, "{z}");
     }
 
@@ -313,7 +260,7 @@ mod tests {
         // q = [0, -pi/2, 0, -pi/2, 0, 0]: the arm points straight up, the wrist bent forward.
         let dh = UrModel::Ur5e.dh();
         let q = [0.0, -FRAC_PI_2, 0.0, -FRAC_PI_2, 0.0, 0.0];
-        let p = Kinematics::new(UrModel::Ur5e, Pose::IDENTITY)
+        let p = Kinematics::new(UrModel::Ur5e, TcpPose::IDENTITY)
             .forward(&q)
             .position_m;
         let expected = DVec3::new(
@@ -326,12 +273,12 @@ mod tests {
 
     #[test]
     fn tcp_offset_is_applied_in_the_flange_frame() {
-        let tcp = Pose {
+        let tcp = TcpPose {
             position_m: DVec3::new(0.0, 0.0, 0.15),
-            rotation: DQuat::IDENTITY,
+            orientation: DQuat::IDENTITY,
         };
         let q = [0.0; 6];
-        let flange = Kinematics::new(UrModel::Ur5e, Pose::IDENTITY).forward(&q);
+        let flange = Kinematics::new(UrModel::Ur5e, TcpPose::IDENTITY).forward(&q);
         let tool = Kinematics::new(UrModel::Ur5e, tcp).forward(&q);
         // The flange's z axis is base -y at q = 0, so the TCP sits 0.15 m further along -y.
         assert!(
@@ -348,7 +295,7 @@ mod tests {
     #[test]
     fn every_branch_round_trips_for_both_models() {
         let mut rng = ChaCha8Rng::seed_from_u64(3);
-        let tcp = Pose::from_ur(&[0.01, -0.02, 0.12, 0.1, 0.2, -0.3]);
+        let tcp = TcpPose::from_ur([0.01, -0.02, 0.12, 0.1, 0.2, -0.3]);
         for model in MODELS {
             let kin = Kinematics::new(model, tcp);
             let mut branch_hits = [0usize; 8];
@@ -391,10 +338,10 @@ mod tests {
 
     #[test]
     fn unreachable_pose_has_no_solution() {
-        let kin = Kinematics::new(UrModel::Ur5e, Pose::IDENTITY);
-        let far = Pose {
+        let kin = Kinematics::new(UrModel::Ur5e, TcpPose::IDENTITY);
+        let far = TcpPose {
             position_m: DVec3::new(2.0, 0.0, 0.5),
-            rotation: DQuat::IDENTITY,
+            orientation: DQuat::IDENTITY,
         };
         assert!(kin.inverse(&far).iter().all(Option::is_none));
         assert!(kin.inverse_nearest(&far, &[0.0; 6]).is_none());
@@ -403,7 +350,7 @@ mod tests {
     #[test]
     fn ur_pose_round_trips() {
         let p = [0.3, -0.2, 0.4, 2.9, -0.7, 0.4];
-        let back = Pose::from_ur(&p).to_ur();
+        let back = TcpPose::from_ur(p).to_ur();
         assert!(
             p.iter().zip(back).all(|(a, b)| (a - b).abs() < 1e-12),
             "{back:?}"

@@ -1,6 +1,6 @@
 //! TCP pose and twist in the robot's base frame.
 
-use glam::{DQuat, DVec3};
+use glam::{DMat3, DMat4, DQuat, DVec3};
 
 use super::rotation;
 
@@ -14,6 +14,11 @@ pub struct TcpPose {
 }
 
 impl TcpPose {
+    pub const IDENTITY: TcpPose = TcpPose {
+        position_m: DVec3::ZERO,
+        orientation: DQuat::IDENTITY,
+    };
+
     /// From UR's pose vector `[x, y, z, rx, ry, rz]` (m, rotation vector in rad).
     pub fn from_ur(pose: [f64; 6]) -> Self {
         Self {
@@ -27,6 +32,27 @@ impl TcpPose {
         let p = self.position_m;
         let r = rotation::log(self.orientation);
         [p.x, p.y, p.z, r.x, r.y, r.z]
+    }
+
+    /// The homogeneous transform base <- TCP.
+    pub fn to_mat4(&self) -> DMat4 {
+        DMat4::from_rotation_translation(self.orientation, self.position_m)
+    }
+
+    /// From a homogeneous transform (its rotation part re-normalised).
+    pub fn from_mat4(m: &DMat4) -> Self {
+        Self {
+            position_m: m.w_axis.truncate(),
+            orientation: DQuat::from_mat3(&DMat3::from_mat4(*m)).normalize(),
+        }
+    }
+
+    /// Distance between positions (m) and angle between orientations (rad).
+    pub fn distance(&self, other: &Self) -> (f64, f64) {
+        (
+            self.position_m.distance(other.position_m),
+            self.orientation.angle_between(other.orientation),
+        )
     }
 }
 

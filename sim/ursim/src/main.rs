@@ -6,10 +6,10 @@
 //! which tests wait for.
 
 use anyhow::{Context, Result, bail};
-use flowrt_runtime::kinematics::{Pose, UrModel};
 use flowrt_runtime::lifecycle::{self, Process, Service};
 use flowrt_runtime::rtde::ControllerVersion;
 use flowrt_runtime::rtde::modes::{RobotMode, SafetyMode};
+use flowrt_runtime::{kinematics::UrModel, motion::TcpPose};
 use flowrt_ursim::arm::{JointLimits, Workspace};
 use flowrt_ursim::controller::ControllerConfig;
 use flowrt_ursim::faults::Faults;
@@ -216,7 +216,7 @@ fn run(process: &mut Process, cli: Cli) -> Result<Summary> {
     let cfg = ControllerConfig {
         model,
         version,
-        tcp_offset: Pose::from_ur(&robot.tcp_offset),
+        tcp_offset: TcpPose::from_ur(robot.tcp_offset),
         start_q_rad,
         limits: JointLimits::default(),
         workspace,

@@ -1,6 +1,6 @@
 //! The RTDE client against the real flowrt-ursim binary on loopback (issue 3's checks).
 
-use flowrt_runtime::kinematics::Pose;
+use flowrt_runtime::motion::TcpPose;
 use flowrt_runtime::robot_program::{self, ProgramState, ServoCommand, ServoMode};
 use flowrt_runtime::rtde::dashboard::{Dashboard, DashboardError};
 use flowrt_runtime::rtde::modes::{RobotMode, SafetyMode};
@@ -158,7 +158,7 @@ fn servol_reaches_a_pose_10_cm_away() {
     let mut target = start;
     target[0] += 0.06;
     target[2] += 0.08;
-    let goal = Pose::from_ur(&target);
+    let goal = TcpPose::from_ur(target);
     let cmd = ServoCommand {
         mode: ServoMode::ServoL,
         target,
@@ -171,12 +171,12 @@ fn servol_reaches_a_pose_10_cm_away() {
         Duration::from_secs(10),
         "reaching the servoL target",
         |c| {
-            let (dp_m, dr_rad) = Pose::from_ur(&c.sample().actual_tcp_pose).distance(&goal);
+            let (dp_m, dr_rad) = TcpPose::from_ur(c.sample().actual_tcp_pose).distance(&goal);
             dp_m < 1e-3 && dr_rad < 0.01
         },
     );
-    let moved_m = Pose::from_ur(&client.sample().actual_tcp_pose)
-        .distance(&Pose::from_ur(&start))
+    let moved_m = TcpPose::from_ur(client.sample().actual_tcp_pose)
+        .distance(&TcpPose::from_ur(start))
         .0;
     assert!((moved_m - 0.1).abs() < 1e-3, "moved {moved_m} m");
     assert_eq!(client.sample().program.state, Some(ProgramState::Servoing));
