@@ -475,9 +475,10 @@ mod tests {
                 let ok = runs.iter().filter(|r| r.success).count();
                 let mean_s = runs.iter().map(|r| r.t_s).sum::<f64>() / runs.len() as f64;
                 let lost: usize = runs.iter().map(|r| r.lost).sum();
+                let worst_cm = runs.iter().map(|r| r.final_m).fold(0.0, f32::max) * 100.0;
                 eprintln!(
                     "task {task} {scenario:?}: {ok}/12 in {mean_s:.1} s on average, lost the box \
-                     {lost} times {runs:?}"
+                     {lost} times, ended at most {worst_cm:.1} cm from the goal {runs:?}"
                 );
                 assert!(ok >= 11, "task {task} {scenario:?}: {runs:?}");
                 // Aimed past the goal, the boxes end past it, well inside the 3 cm of success: a
