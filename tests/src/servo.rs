@@ -58,6 +58,8 @@ pub struct Published {
 pub struct Rig {
     pub sim: Ursim,
     servo: Option<KillOnDrop>,
+    /// The deployment file the servo runs.
+    config_path: std::path::PathBuf,
     /// Where the servo writes its run summary at exit (`--summary-json`).
     pub summary: std::path::PathBuf,
     _dir: tempfile::TempDir,
@@ -130,12 +132,28 @@ impl Rig {
         std::fs::write(&path, &toml).expect("writing the test config");
         let config = rt_config::Config::from_file(&path).expect("the test config is valid");
         let observer = Observer::new(&namespace, config);
-        let summary = dir.path().join("summary.json");
+        let mut rig = Rig {
+            sim,
+            servo: None,
+            summary: dir.path().join("summary.json"),
+            config_path: path,
+            _dir: dir,
+            observer,
+            _exclusive: exclusive,
+        };
+        rig.start_servo();
+        rig
+    }
+
+    /// Starts a servo on the rig's deployment and waits for its `Ready` event.
+    pub fn start_servo(&mut self) {
+        assert!(self.servo.is_none(), "a servo runs already");
+        let ready_before = self.of(EventKind::Ready).len();
         let servo = command("flowrt-servo")
             .arg("--config")
-            .arg(&path)
+            .arg(&self.config_path)
             .arg("--summary-json")
-            .arg(&summary)
+            .arg(&self.summary)
             .env(
                 "RUST_LOG",
                 std::env::var("RUST_LOG").unwrap_or_else(|_| "warn".into()),
@@ -144,21 +162,23 @@ impl Rig {
             .stderr(Stdio::inherit())
             .spawn()
             .expect("flowrt-servo starts");
-        let mut rig = Rig {
-            sim,
-            servo: Some(KillOnDrop(servo)),
-            summary,
-            _dir: dir,
-            observer,
-            _exclusive: exclusive,
-        };
-        rig.until(
+        self.servo = Some(KillOnDrop(servo));
+        self.until(
             Duration::from_secs(30),
             "the servo's Ready event",
             None,
-            |r| r.has(EventKind::Ready),
+            |r| r.of(EventKind::Ready).len() > ready_before,
         );
-        rig
+    }
+
+    /// SIGKILLs the servo (no clean stop: the robot program is left running on its registers);
+    /// returns when, `[ns]`.
+    pub fn kill9_servo(&mut self) -> u64 {
+        let mut servo = self.servo.take().expect("the servo runs");
+        let t = now_ns();
+        servo.0.kill().expect("SIGKILL to the servo");
+        servo.0.wait().expect("reaping the servo");
+        t
     }
 
     /// SIGTERM, then waits for the exit (killing it after 15 s).

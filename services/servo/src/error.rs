@@ -21,6 +21,9 @@ pub enum ServoError {
     /// The dashboard refused or failed.
     #[error(transparent)]
     Dashboard(#[from] DashboardError),
+    /// The `Stop` written before the upload could not be sent.
+    #[error("cannot write the Stop command that precedes the servo program upload")]
+    StopBeforeUpload(#[source] flowrt_runtime::rtde::SendError),
     /// The servo program could not be sent.
     #[error(transparent)]
     Upload(#[from] UploadError),

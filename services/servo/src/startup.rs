@@ -4,7 +4,7 @@
 use std::net::{SocketAddr, ToSocketAddrs};
 use std::time::{Duration, Instant};
 
-use flowrt_runtime::robot_program::{self, ProgramState};
+use flowrt_runtime::robot_program::{self, ProgramState, ServoCommand, ServoMode};
 use flowrt_runtime::rtde::modes::RuntimeState;
 use flowrt_runtime::rtde::{Client, ClientConfig, RobotSample};
 use rt_config::Robot;
@@ -73,9 +73,23 @@ pub fn runs_servo_program(s: &RobotSample) -> bool {
             .is_some_and(|p| p != ProgramState::NotRunning)
 }
 
-/// Connects, sends the servo program and waits until the arm runs it.
+/// Connects, sends the servo program and waits until the arm runs it. Before the upload the
+/// registers are set to `Stop` at the measured pose, so that what an earlier session left in them
+/// (the controller keeps input registers) is no command the new program could act on.
 pub fn connect(ep: &Endpoints, servo: &rt_config::Servo) -> Result<Client, ServoError> {
     let mut client = Client::connect(client_config(ep.rtde, servo))?;
+    wait_until(&mut client, "the first state package", |_| true)?;
+    let s = client.sample();
+    let stop = ServoCommand {
+        // The sequence number the running program (if any) saw last: not a fresh command.
+        seq: s.program.last_seq,
+        mode: ServoMode::Stop,
+        target: s.actual_tcp_pose,
+        gripper_target_m: s.program.gripper_width_m,
+        watchdog_s: servo.watchdog_ms * 1e-3,
+        ..ServoCommand::default()
+    };
+    client.send(&stop).map_err(ServoError::StopBeforeUpload)?;
     robot_program::upload(ep.script, IO_TIMEOUT)?;
     wait_until(
         &mut client,

@@ -1,7 +1,10 @@
 //! The simulated arm: joint state, UR's joint limits, servo tracking with lookahead and gain, and
 //! the checks that raise a protective stop.
 
-use flowrt_runtime::kinematics::{Kinematics, Pose, UrModel};
+use flowrt_runtime::{
+    kinematics::{Kinematics, UrModel},
+    motion::TcpPose,
+};
 use std::f64::consts::{PI, TAU};
 
 /// Joint limits of UR5 / UR5e: +-360 deg on every joint, 180 deg/s (REFERENCE.md).
@@ -65,7 +68,7 @@ pub struct Arm {
 impl Arm {
     pub fn new(
         model: UrModel,
-        tcp_offset: Pose,
+        tcp_offset: TcpPose,
         limits: JointLimits,
         workspace: Workspace,
         q_rad: [f64; 6],
@@ -119,7 +122,7 @@ impl Arm {
             return Err(Violation::Workspace { position_m });
         }
         self.kin
-            .inverse_nearest(&Pose::from_ur(pose), &self.q_rad)
+            .inverse_nearest(&TcpPose::from_ur(*pose), &self.q_rad)
             .ok_or(Violation::Unreachable { pose: *pose })
     }
 
@@ -163,6 +166,18 @@ impl Arm {
         Ok(())
     }
 
+    /// Moves the joints by `dq_rad` at once, as a pendant jog or freedrive leaves them (the
+    /// motion itself is not simulated: nothing streams while a person moves the arm).
+    pub fn jog(&mut self, dq_rad: &[f64; 6]) {
+        for (q, d) in self.q_rad.iter_mut().zip(dq_rad) {
+            *q += d;
+        }
+        self.target_q_rad = self.q_rad;
+        self.qd_rad_s = [0.0; 6];
+        self.tcp = self.kin.forward(&self.q_rad).to_ur();
+        self.tcp_speed = [0.0; 6];
+    }
+
     /// One period of `stopj(decel)`: every joint slows at `decel_rad_s2` until it stands.
     pub fn stop_step(&mut self, decel_rad_s2: f64, dt_s: f64) {
         let dv = decel_rad_s2.abs().max(1e-3) * dt_s;
@@ -194,10 +209,10 @@ impl Arm {
         }
         self.qd_rad_s = qd;
         let tcp = self.kin.forward(&self.q_rad).to_ur();
-        let before = Pose::from_ur(&self.tcp);
-        let after = Pose::from_ur(&tcp);
+        let before = TcpPose::from_ur(self.tcp);
+        let after = TcpPose::from_ur(tcp);
         let v = (after.position_m - before.position_m) / dt_s;
-        let w = (after.rotation * before.rotation.inverse()).to_scaled_axis() / dt_s;
+        let w = (after.orientation * before.orientation.inverse()).to_scaled_axis() / dt_s;
         self.tcp_speed = [v.x, v.y, v.z, w.x, w.y, w.z];
         self.tcp = tcp;
     }
@@ -216,7 +231,7 @@ mod tests {
     fn arm() -> Arm {
         Arm::new(
             UrModel::Ur5e,
-            Pose::IDENTITY,
+            TcpPose::IDENTITY,
             JointLimits::default(),
             BIG,
             START,
@@ -253,7 +268,7 @@ mod tests {
         };
         let mut b = Arm::new(
             UrModel::Ur5e,
-            Pose::IDENTITY,
+            TcpPose::IDENTITY,
             JointLimits::default(),
             small,
             START,

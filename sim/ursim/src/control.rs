@@ -1,7 +1,8 @@
 //! The fault-injection control channel: one command per line, answered `ok ...` or `error: ...`.
 //!
 //! Commands: `protective-stop`, `estop`, `estop-release`, `delay MS [JITTER_MS]`, `drop N`,
-//! `freeze on|off`, `close`, `refuse on|off`, `counters`, `state`.
+//! `freeze on|off`, `close`, `refuse on|off`, `jog DQ0 .. DQ5` (rad, with no program running, as
+//! from the pendant), `counters`, `state`.
 
 use super::line_server::{self, After};
 use super::state::Sim;
@@ -84,6 +85,17 @@ pub fn command(sim: &Sim, line: &str) -> String {
             sim.close_sessions();
             Ok("ok".into())
         }
+        Some("jog") => {
+            let dq: Vec<f64> = words.by_ref().filter_map(|w| w.parse().ok()).collect();
+            match <[f64; 6]>::try_from(dq) {
+                Ok(dq) if dq.iter().all(|d| d.is_finite()) => sim
+                    .controller()
+                    .jog(&dq)
+                    .map(|()| "ok".into())
+                    .map_err(|e| format!("error: cannot jog: {e}")),
+                _ => Err("error: expected six finite joint offsets in rad".into()),
+            }
+        }
         Some("counters") => {
             let c = &sim.counters;
             Ok(format!(
@@ -108,7 +120,7 @@ pub fn command(sim: &Sim, line: &str) -> String {
             ))
         }
         other => Err(format!(
-            "error: unknown command {other:?}; try protective-stop, estop, estop-release, delay, drop, freeze, close, refuse, counters, state"
+            "error: unknown command {other:?}; try protective-stop, estop, estop-release, delay, drop, freeze, close, refuse, jog, counters, state"
         )),
     };
     result.unwrap_or_else(|e| e)

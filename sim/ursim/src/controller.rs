@@ -4,13 +4,13 @@
 use super::arm::{Arm, JointLimits, Violation, Workspace};
 use super::program::ServoProgram;
 use super::registers::Registers;
-use flowrt_runtime::kinematics::{Pose, UrModel};
 use flowrt_runtime::robot_program::{REG_IN_GRIPPER_M, REG_OUT_GRIPPER_M};
 use flowrt_runtime::rtde::ControllerVersion;
 use flowrt_runtime::rtde::modes::{
     ROBOT_BIT_POWER_ON, ROBOT_BIT_PROGRAM_RUNNING, RobotMode, RuntimeState,
     SAFETY_BIT_EMERGENCY_STOPPED, SAFETY_BIT_NORMAL, SAFETY_BIT_PROTECTIVE_STOPPED, SafetyMode,
 };
+use flowrt_runtime::{kinematics::UrModel, motion::TcpPose};
 
 /// Deceleration of a stop the controller itself makes (protective stop, program stopped), rad/s².
 const SAFETY_STOP_DECEL_RAD_S2: f64 = 20.0;
@@ -20,7 +20,7 @@ const SAFETY_STOP_DECEL_RAD_S2: f64 = 20.0;
 pub struct ControllerConfig {
     pub model: UrModel,
     pub version: ControllerVersion,
-    pub tcp_offset: Pose,
+    pub tcp_offset: TcpPose,
     pub start_q_rad: [f64; 6],
     pub limits: JointLimits,
     pub workspace: Workspace,
@@ -189,6 +189,22 @@ impl Controller {
         self.program.take().is_some()
     }
 
+    /// A pendant jog (or freedrive) by `dq_rad`: like the real controller, refused while a
+    /// program runs or the arm moves; the registers keep their values.
+    pub fn jog(&mut self, dq_rad: &[f64; 6]) -> Result<(), String> {
+        if self.program.is_some() {
+            return Err("a program is running: stop it before jogging".into());
+        }
+        if self.arm.qd_rad_s().iter().any(|v| *v != 0.0) {
+            return Err("the arm is moving".into());
+        }
+        if let Some(why) = self.motion_blocker() {
+            return Err(why);
+        }
+        self.arm.jog(dq_rad);
+        Ok(())
+    }
+
     pub fn protective_stop(&mut self, why: &Violation) {
         tracing::warn!(%why, "protective stop");
         self.enter_safety_stop(SafetyMode::ProtectiveStop);
@@ -315,7 +331,7 @@ pub(crate) fn test_config() -> ControllerConfig {
             bugfix: 0,
             build: 0,
         },
-        tcp_offset: Pose::IDENTITY,
+        tcp_offset: TcpPose::IDENTITY,
         start_q_rad: [0.0, -1.57, 1.57, -1.57, -1.57, 0.0],
         limits: JointLimits::default(),
         workspace: Workspace {

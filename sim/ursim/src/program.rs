@@ -18,14 +18,15 @@ pub struct ServoProgram {
 }
 
 impl ServoProgram {
-    /// The script's preamble.
+    /// The script's preamble: the watchdog starts expired, so what an earlier session left in the
+    /// registers moves nothing until a new sequence number arrives.
     pub fn start(regs: &mut Registers) -> ServoProgram {
         let last_seq = regs.input_int[REG_IN_SEQ as usize];
         regs.output_int[REG_OUT_STATE as usize] = ProgramState::Idle as i32;
         regs.output_int[REG_OUT_SEQ as usize] = last_seq;
         ServoProgram {
             last_seq,
-            stale_s: 0.0,
+            stale_s: regs.input_double[REG_IN_WATCHDOG_S as usize] + 1.0,
         }
     }
 
@@ -78,7 +79,7 @@ impl ServoProgram {
 mod tests {
     use super::*;
     use crate::arm::{JointLimits, Workspace};
-    use flowrt_runtime::kinematics::{Pose, UrModel};
+    use flowrt_runtime::{kinematics::UrModel, motion::TcpPose};
 
     const START: [f64; 6] = [0.0, -1.57, 1.57, -1.57, -1.57, 0.0];
 
@@ -89,7 +90,7 @@ mod tests {
         };
         let arm = Arm::new(
             UrModel::Ur5e,
-            Pose::IDENTITY,
+            TcpPose::IDENTITY,
             JointLimits::default(),
             ws,
             START,
@@ -128,5 +129,32 @@ mod tests {
             ProgramState::WatchdogStopped as i32
         );
         assert_eq!(arm.qd_rad_s(), [0.0; 6]);
+    }
+
+    #[test]
+    fn a_restarted_program_ignores_the_target_a_dead_session_left_in_the_registers() {
+        let (mut regs, mut arm) = setup();
+        // What a killed servo leaves: servoJ toward a target half a radian away, seq 7.
+        regs.input_int[REG_IN_MODE as usize] = ServoMode::ServoJ as i32;
+        regs.input_int[REG_IN_SEQ as usize] = 7;
+        for (i, r) in (REG_IN_TARGET..REG_IN_TARGET + 6).enumerate() {
+            regs.input_double[r as usize] = START[i] + if i == 0 { 0.5 } else { 0.0 };
+        }
+        let mut program = ServoProgram::start(&mut regs);
+        for _ in 0..100 {
+            program.step(&mut regs, &mut arm, 0.002).unwrap();
+            assert_eq!(arm.q_rad(), START, "moved on a stale command");
+        }
+        assert_eq!(
+            regs.output_int[REG_OUT_STATE as usize],
+            ProgramState::WatchdogStopped as i32
+        );
+        // A fresh sequence number is a command of a live session: it moves.
+        regs.input_int[REG_IN_SEQ as usize] = 8;
+        program.step(&mut regs, &mut arm, 0.002).unwrap();
+        assert_eq!(
+            regs.output_int[REG_OUT_STATE as usize],
+            ProgramState::Servoing as i32
+        );
     }
 }
