@@ -99,6 +99,10 @@ pub struct ServoTick {
     stopping: bool,
     /// The events in `out` went out with the last update: the next event starts a new list.
     events_sent: bool,
+    /// The newest sample read while the link was up, and when it came: what `robot/state` keeps
+    /// saying while the link is down (a fresh connection's sample is all zeros until its first
+    /// package).
+    last_sample: Option<(RobotSample, u64)>,
     out: TickOutput,
 }
 
@@ -126,6 +130,7 @@ impl ServoTick {
             gripper_target_m: gripper_m,
             stopping: false,
             events_sent: true,
+            last_sample: None,
             out: TickOutput {
                 command,
                 state: RobotState::default(),
@@ -199,7 +204,11 @@ impl ServoTick {
         self.begin_events();
         self.events_sent = true;
         self.out.infer_request = None;
-        self.out.state = read_state(input.sample, input.sample_host_ns, self.ticks);
+        if input.link_up || self.last_sample.is_none() {
+            self.last_sample = Some((*input.sample, input.sample_host_ns));
+        }
+        let (sample, sample_host_ns) = self.last_sample.as_ref().expect("set above");
+        self.out.state = read_state(sample, *sample_host_ns, self.ticks);
         let now_ns = input.now_ns;
         let state = self.out.state;
         let measured = TcpPose::from_ur(state.tcp_pose);
@@ -463,5 +472,19 @@ mod tests {
             out.state.target_pose, HOME,
             "the target jumped to the blank sample"
         );
+        // robot/state keeps the last measured state, aged: consumers (the policy's proprioception,
+        // the world) must not see the blank pose.
+        assert_eq!(
+            out.state.tcp_pose, HOME,
+            "robot/state carried the blank pose"
+        );
+        assert_eq!(out.state.host_ns, PERIOD_NS, "the kept state looks fresh");
+        assert_eq!(out.state.robot_mode, 7);
+        // Back up: the fresh connection's first package is published.
+        let mut moved = live;
+        moved.actual_tcp_pose[0] += 0.01;
+        let out = tick.update(&input(&moved, true, 3 * PERIOD_NS));
+        assert_eq!(out.state.tcp_pose, moved.actual_tcp_pose);
+        assert_eq!(out.state.host_ns, 3 * PERIOD_NS);
     }
 }
