@@ -36,7 +36,9 @@ pub struct ActionChunk {
     pub contract: u32,
     /// Number of valid rows in `actions`.
     pub len: u32,
-    /// Strictly increasing per producer; the servo rejects one that is not.
+    /// Names the chunk in the servo's events. The servo orders chunks by the request they answer
+    /// and their observation (`schedule::ChunkOrder`); only between chunks of one observation
+    /// does the higher id count as newer, so a producer may restart its ids.
     pub chunk_id: u64,
     /// `seq` of the newest agent-view frame the policy used.
     pub obs_seq: u64,

@@ -37,6 +37,7 @@ mod compose;
 mod config;
 mod history;
 mod latency;
+mod order;
 mod plan;
 mod scheduler;
 
@@ -44,6 +45,7 @@ pub use compose::{compose, delta_rotation};
 pub use config::ScheduleConfig;
 pub use history::{History, Interpolate, StateHistory};
 pub use latency::LatencyEstimate;
+pub use order::ChunkOrder;
 pub use plan::{Plan, Rejection, Waypoint, plan_chunk};
 pub use scheduler::{Command, MAX_EVENTS_PER_TICK, Scheduler, TickOutput};
 

@@ -3,9 +3,9 @@
 use glam::DVec3;
 use rt_config::Mode;
 
-use super::ScheduleConfig;
 use super::compose::{compose, delta_rotation};
 use super::history::StateHistory;
+use super::{ChunkOrder, ScheduleConfig};
 use crate::motion::{TcpPose, TcpTwist, rotation};
 use crate::msg::{ActionChunk, CONTRACT_VERSION, MAX_ACTIONS, Reason};
 
@@ -85,7 +85,8 @@ impl Plan {
 pub struct Rejection {
     /// The reason code of the `Rejected` event.
     pub reason: Reason,
-    /// The offending value: length, period `[ns]`, action index, chunk id, age `[s]`, step `[m]` or
+    /// The offending value: length, period `[ns]`, action index, the request answered (chunk id
+    /// when free-running) for `OutOfOrder`, age `[s]`, step `[m]` or
     /// `[rad]`, coordinate `[m]`, gripper width `[m]`.
     pub value: f64,
 }
@@ -96,12 +97,12 @@ fn reject(reason: Reason, value: f64) -> Rejection {
 
 /// Checks `chunk` whole and, when it passes, writes its waypoints into `plan`: the deltas composed
 /// in order from the pose the history holds at `t_obs`, action k due at `t_obs + (k + 1) * dt`.
-/// `last_chunk_id` is the id of the last accepted chunk. Allocates nothing.
+/// `order` says which chunks are newer than the accepted ones. Allocates nothing.
 pub fn plan_chunk(
     chunk: &ActionChunk,
     history: &StateHistory,
     now_ns: u64,
-    last_chunk_id: Option<u64>,
+    order: &ChunkOrder,
     cfg: &ScheduleConfig,
     plan: &mut Plan,
 ) -> Result<(), Rejection> {
@@ -122,9 +123,6 @@ pub fn plan_chunk(
     {
         return Err(reject(Reason::NonFinite, k as f64));
     }
-    if last_chunk_id.is_some_and(|last| chunk.chunk_id <= last) {
-        return Err(reject(Reason::OutOfOrder, chunk.chunk_id as f64));
-    }
     if chunk.t_obs_ns > now_ns {
         return Err(reject(Reason::NoStateAtObs, chunk.t_obs_ns as f64 * 1e-9));
     }
@@ -140,6 +138,16 @@ pub fn plan_chunk(
     let Some(anchor) = history.at(chunk.t_obs_ns) else {
         return Err(reject(Reason::NoStateAtObs, chunk.t_obs_ns as f64 * 1e-9));
     };
+    // After the staleness checks: a stale chunk is reported as such, whoever sent it.
+    if !order.admits(chunk) {
+        let request = chunk.timing.request_seq;
+        let value = if request == 0 {
+            chunk.chunk_id
+        } else {
+            request
+        };
+        return Err(reject(Reason::OutOfOrder, value as f64));
+    }
 
     let mut pose = anchor;
     for (k, a) in actions.iter().enumerate() {

@@ -3,7 +3,7 @@
 use rt_config::Mode;
 
 use super::plan::{Plan, Rejection, Waypoint, plan_chunk};
-use super::{LatencyEstimate, ScheduleConfig, StateHistory};
+use super::{ChunkOrder, LatencyEstimate, ScheduleConfig, StateHistory};
 use crate::motion::{TcpPose, TcpTwist};
 use crate::msg::{ActionChunk, EventKind, InferRequest, Reason, RobotState, ServoEvent};
 
@@ -75,8 +75,7 @@ pub struct Scheduler {
     window_end: usize,
     pending: Option<Plan>,
     scratch: Plan,
-    last_chunk_id: Option<u64>,
-    request_seq: u64,
+    order: ChunkOrder,
     outstanding: Option<Outstanding>,
     /// The chunk whose successor was requested while it executed.
     requested_for: Option<u64>,
@@ -97,8 +96,7 @@ impl Scheduler {
             window_end: 0,
             pending: None,
             scratch: Plan::default(),
-            last_chunk_id: None,
-            request_seq: 0,
+            order: ChunkOrder::default(),
             outstanding: None,
             requested_for: None,
             out: TickOutput {
@@ -112,7 +110,7 @@ impl Scheduler {
 
     /// Forgets the current and the pending chunk (after a fault or a reconnect): stops, asks for a
     /// fresh chunk and raises `Resumed` when one runs. Keeps the history, the latency estimate and
-    /// the chunk-id order.
+    /// the chunk order.
     pub fn reset(&mut self) {
         self.pending = None;
         if self.phase != Phase::Idle {
@@ -172,7 +170,7 @@ impl Scheduler {
             chunk,
             history,
             now_ns,
-            self.last_chunk_id,
+            &self.order,
             &self.cfg,
             &mut self.scratch,
         ) {
@@ -180,7 +178,7 @@ impl Scheduler {
                 ServoEvent::new(EventKind::Rejected, reason, chunk.chunk_id, now_ns, value)
             }
             Ok(()) => {
-                self.last_chunk_id = Some(chunk.chunk_id);
+                self.order.accept(chunk);
                 if let Some(o) = self.outstanding.take()
                     && self.scratch.request_seq == o.seq
                 {
@@ -324,14 +322,14 @@ impl Scheduler {
         } else {
             self.current.chunk_id
         };
-        self.request_seq += 1;
+        self.order.issued += 1;
         self.outstanding = Some(Outstanding {
-            seq: self.request_seq,
+            seq: self.order.issued,
             sent_ns: now_ns,
         });
         self.requested_for = (self.phase != Phase::Idle).then_some(current_chunk_id);
         self.out.infer_request = Some(InferRequest {
-            seq: self.request_seq,
+            seq: self.order.issued,
             request_ns: now_ns,
             needed_by_ns,
             current_chunk_id,

@@ -313,16 +313,16 @@ fn reset_drops_the_chunks_and_resumes_on_a_fresh_one() {
     let mut sim = Sim::new(cfg(Mode::Pipelined));
     sim.tick(None);
     sim.tick(Some(&chunk(1, sim.now_ns, STEP)));
-    sim.tick(Some(&chunk(2, sim.now_ns, STEP)));
+    let successor = chunk(2, sim.now_ns, STEP);
+    sim.tick(Some(&successor));
     sim.sched.reset();
     let out = sim.tick(None);
     assert_eq!(out.command, Command::Stop);
     assert_eq!(out.events()[0].kind, EventKind::Requested.code());
     assert_eq!(out.events().len(), 1);
     assert!(out.infer_request.is_some(), "asks for a fresh chunk");
-    // The old successor is gone, its id still counts.
-    let again = chunk(2, sim.now_ns, STEP);
-    assert_eq!(rejected(&mut sim, &again).0, Reason::OutOfOrder);
+    // The old successor is gone and stays gone: the order outlives the reset.
+    assert_eq!(rejected(&mut sim, &successor).0, Reason::OutOfOrder);
     let out = sim.tick(Some(&chunk(3, sim.now_ns, STEP)));
     let kinds: Vec<_> = out.events().iter().map(|e| e.kind).collect();
     assert_eq!(
@@ -349,7 +349,8 @@ fn each_rejection_names_its_reason_and_motion_continues() {
     for _ in 0..300 {
         sim.tick(None);
     }
-    sim.tick(Some(&chunk(10, sim.now_ns, STEP)));
+    let t10 = sim.now_ns;
+    sim.tick(Some(&chunk(10, t10, STEP)));
     let t = sim.now_ns;
     let with = |k: usize, i: usize, v: f64| {
         let mut c = chunk(11, t, STEP);
@@ -367,8 +368,10 @@ fn each_rejection_names_its_reason_and_motion_continues() {
             chunk(11, t, [0.028, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0]),
             Reason::OutsideWorkspace,
         ),
-        (chunk(10, t, STEP), Reason::OutOfOrder),
-        (chunk(9, t, STEP), Reason::OutOfOrder),
+        // Not newer than chunk 10: its own observation with no higher id, or an older one.
+        (chunk(10, t10, STEP), Reason::OutOfOrder),
+        (chunk(9, t10, STEP), Reason::OutOfOrder),
+        (chunk(11, t10 - PERIOD_NS, STEP), Reason::OutOfOrder),
         (chunk(11, t - 501 * MS, STEP), Reason::TooOld),
         (chunk(11, t + 1_000 * MS, STEP), Reason::NoStateAtObs),
         (
@@ -460,7 +463,15 @@ fn waypoints_compose_deltas_from_the_pose_at_t_obs() {
     for frame in [ActionFrame::Base, ActionFrame::Tool] {
         c.action_frame = frame;
         let mut plan = Plan::default();
-        plan_chunk(&ch, &history, 10 * MS, None, &c, &mut plan).unwrap();
+        plan_chunk(
+            &ch,
+            &history,
+            10 * MS,
+            &ChunkOrder::default(),
+            &c,
+            &mut plan,
+        )
+        .unwrap();
         let w = plan.waypoints();
         let anchor = at(0.05);
         let dz = DQuat::from_rotation_z(0.1);

@@ -120,7 +120,7 @@ mod tests {
     use flowrt_models::weights;
     use flowrt_runtime::motion::TcpPose;
     use flowrt_runtime::msg::{ActionChunk, CONTRACT_VERSION};
-    use flowrt_runtime::schedule::{Plan, ScheduleConfig, StateHistory, plan_chunk};
+    use flowrt_runtime::schedule::{ChunkOrder, Plan, ScheduleConfig, StateHistory, plan_chunk};
 
     /// The action map of the default deployment, as the policy builds it.
     fn action_map(cfg: &Config) -> MinMax {
@@ -169,7 +169,7 @@ mod tests {
             &chunk,
             &history,
             chunk.t_obs_ns,
-            None,
+            &ChunkOrder::default(),
             &sc,
             &mut Plan::default(),
         )

@@ -23,7 +23,7 @@ const SPOILS: [(&str, Reason); 11] = [
     ("out of the workspace", Reason::OutsideWorkspace),
     ("gripper out of range", Reason::GripperOutOfRange),
     ("stale", Reason::TooOld),
-    ("out of order", Reason::OutOfOrder),
+    ("answering no request of this servo", Reason::OutOfOrder),
     ("too short", Reason::BadLength),
     ("wrong period", Reason::WrongPeriod),
     ("observed in the future", Reason::NoStateAtObs),
@@ -45,7 +45,8 @@ fn spoilt(producer: &mut Producer, rig: &Observer, which: usize) -> ActionChunk 
         }
         4 => c.actions[7][6] = 0.5,
         5 => c.t_obs_ns = now_ns() - 2_000_000_000,
-        6 => c.chunk_id = 1,
+        // An answer to a request the servo never made (a predecessor's, or garbage).
+        6 => c.timing.request_seq = u64::MAX,
         7 => c.len = 2,
         8 => c.dt_ns = dt_ns / 2,
         9 => c.t_obs_ns = now_ns() + 1_000_000_000,
@@ -68,19 +69,19 @@ fn verdicts(rig: &Observer) -> HashMap<u64, Option<Reason>> {
     v
 }
 
-/// Publish time of each chunk sent, by id (the out-of-order ones reuse id 1, left out).
+/// Publish time of each chunk sent, by id.
 fn sent_at(producer: &Producer) -> HashMap<u64, u64> {
     producer
         .sent
         .iter()
-        .filter(|c| c.chunk_id != 1)
         .map(|c| (c.chunk_id, c.timing.end_ns))
         .collect()
 }
 
 /// Fault: a policy sends one chunk of each bad kind (NaN, infinity, a huge step, a waypoint out
-/// of the workspace, a gripper target out of range, stale, out of order, too short, the wrong
-/// period, observed in the future, another contract version), 150 ms apart, between valid chunks.
+/// of the workspace, a gripper target out of range, stale, answering a request the servo never
+/// made, too short, the wrong period, observed in the future, another contract version), 150 ms
+/// apart, between valid chunks.
 /// Expected: each rejected with its reason, every valid chunk accepted, no fault, no
 /// starvation, velocity continuous. Measures: chunk published -> `Rejected` (the slowest).
 #[test]
@@ -102,11 +103,9 @@ fn every_kind_of_bad_chunk_is_rejected_with_its_reason_while_the_arm_moves_on() 
     let mut slowest_ns = 0;
     for &(id, what, reason) in &expected {
         assert_eq!(v.get(&id), Some(&Some(reason)), "the {what} chunk {id}");
-        if id != 1 {
-            let rejected = rig.of(EventKind::Rejected);
-            let at = rejected.iter().find(|e| e.chunk_id == id).unwrap().t_ns;
-            slowest_ns = slowest_ns.max(at.saturating_sub(sent[&id]));
-        }
+        let rejected = rig.of(EventKind::Rejected);
+        let at = rejected.iter().find(|e| e.chunk_id == id).unwrap().t_ns;
+        slowest_ns = slowest_ns.max(at.saturating_sub(sent[&id]));
     }
     let bad: Vec<u64> = expected.iter().map(|e| e.0).collect();
     for id in sent.keys().filter(|id| !bad.contains(id)) {
@@ -119,7 +118,7 @@ fn every_kind_of_bad_chunk_is_rejected_with_its_reason_while_the_arm_moves_on() 
     );
     rig.assert_within_limits();
     Reaction::new(
-        "misbehaving policy: NaN, inf, huge step, out of workspace, gripper, stale, out of order, short, wrong dt, future, contract",
+        "misbehaving policy: NaN, inf, huge step, out of workspace, gripper, stale, answering no request, short, wrong dt, future, contract",
         "faults/policy.rs: every_kind_of_bad_chunk_is_rejected_with_its_reason_while_the_arm_moves_on",
     )
     .expected("each chunk rejected whole with its reason in the next servo tick; motion continues on the valid chunks")
@@ -148,9 +147,7 @@ fn a_flood_of_bad_chunks_neither_starves_the_servo_nor_stops_the_arm() {
         producer.step(&rig);
         let which = n % SPOILS.len();
         let c = spoilt(&mut producer, &rig, which);
-        if c.chunk_id != 1 {
-            bad.insert(c.chunk_id, SPOILS[which].1);
-        }
+        bad.insert(c.chunk_id, SPOILS[which].1);
         producer.publish(&rig, c);
         std::thread::sleep(Duration::from_micros(900));
     }

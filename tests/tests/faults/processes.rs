@@ -12,7 +12,7 @@ use std::rc::Rc;
 use std::time::{Duration, Instant};
 
 use flowrt_runtime::bus::Bus;
-use flowrt_runtime::msg::{EventKind, FlowHeader, topic};
+use flowrt_runtime::msg::{EventKind, FlowHeader, Reason, topic};
 use flowrt_runtime::time::now_ns;
 use flowrt_tests::fault::{
     ArmWatch, Reaction, STREAM_ACTION, UP_WAIT, Up, first_after, moving_after, nodes,
@@ -189,6 +189,26 @@ fn kill_mid_run(service: &'static str, test: &'static str, chunks: Chunks) {
         first_after(o, t0, EventKind::Resumed).is_some()
     });
     let resumed = up.events[first_after(&up, t0, EventKind::Resumed).expect("resumed")].t_ns;
+    // The restarted publisher numbers its chunks from 1 again: the servo orders chunks by the
+    // requests it issued, so the first fresh chunk is taken within one request period (h_e
+    // actions), not after as many chunks as ran before the kill.
+    let out_of_order: Vec<_> = up
+        .of(EventKind::Rejected)
+        .into_iter()
+        .filter(|e| e.t_ns > t0 && e.reason == Reason::OutOfOrder.code())
+        .collect();
+    assert!(
+        out_of_order.is_empty(),
+        "fresh chunks rejected as out of order after the restart: {out_of_order:?}"
+    );
+    let accepted =
+        up.events[first_after(&up, starved_ns, EventKind::Accepted).expect("accepted")].t_ns;
+    let request_period_ns = up.config.cadence.h_e as u64 * up.config.cadence.action_dt_ns();
+    assert!(
+        resumed.saturating_sub(accepted) <= request_period_ns,
+        "resumed {} ms after the first fresh chunk was accepted",
+        (resumed - accepted) as f64 * 1e-6
+    );
     up.run_for(Duration::from_secs(1), scripted.as_mut());
     assert!(moving_after(&up, resumed), "no motion after the resume");
     // A fault (the random-weights policy may aim outside the workspace) re-anchors the published

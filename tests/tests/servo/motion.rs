@@ -66,9 +66,13 @@ fn bad_chunks_are_rejected_with_their_reason_while_motion_goes_on() {
     expected.push((stale.chunk_id, Reason::TooOld));
     producer.publish(&rig, stale);
     rig.run_for(Duration::from_millis(300), Some(&mut producer));
+    // The newest accepted chunk again: not newer than itself (same request, same observation).
     let newest_accepted = rig.of(EventKind::Accepted).last().unwrap().chunk_id;
-    let mut old = producer.chunk(rig.newest().host_ns, dt_ns, ACTION);
-    old.chunk_id = newest_accepted;
+    let old = *producer
+        .sent
+        .iter()
+        .find(|c| c.chunk_id == newest_accepted)
+        .unwrap();
     expected.push((old.chunk_id, Reason::OutOfOrder));
     producer.publish(&rig, old);
     rig.run_for(Duration::from_secs(1), Some(&mut producer));
