@@ -253,6 +253,7 @@ class Reason(enum.IntEnum):
     FollowingError = 14
     RobotNotRunning = 15
     Shutdown = 16
+    OutsideOrientation = 17
 
 
 #: Every wire enum, by its Rust name.

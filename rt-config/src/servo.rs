@@ -60,6 +60,12 @@ pub struct Servo {
     pub workspace_min_m: [f64; 3],
     /// Upper corner of that box, m.
     pub workspace_max_m: [f64; 3],
+    /// The direction (base frame) the tool's z axis points at the reference pose: down at the
+    /// table for a gripper pointing down. A unit vector (the servo normalises it).
+    pub tool_axis: [f64; 3],
+    /// How far every waypoint's tool z axis may tilt away from `tool_axis`, rad: the orientation
+    /// half of the envelope (turning about the axis is free; the joint limits bound it).
+    pub max_tilt_rad: f64,
     /// Largest allowed distance between commanded and actual TCP position, m.
     pub following_error_m: f64,
     /// Largest allowed angle between commanded and actual TCP orientation, rad.
@@ -98,6 +104,10 @@ impl Section for Servo {
             max_step_rad: r.float("max_step_rad", 0.2, 1e-4..=3.2),
             workspace_min_m: r.floats("workspace_min_m", [-0.5, -0.9, 0.0], -2.0..=2.0),
             workspace_max_m: r.floats("workspace_max_m", [0.5, -0.2, 0.6], -2.0..=2.0),
+            tool_axis: r.floats("tool_axis", [0.0, 0.0, -1.0], -1.0..=1.0),
+            // 0.8 rad: pushing and grasping from above tilt the paper's tools far less; 16 actions
+            // of servo.max_step_rad would otherwise turn the tool 3.2 rad within one chunk.
+            max_tilt_rad: r.float("max_tilt_rad", 0.8, 0.0..=3.2),
             following_error_m: r.float("following_error_m", 0.05, 1e-4..=1.0),
             following_error_rad: r.float("following_error_rad", 0.3, 1e-4..=3.2),
             watchdog_ms: r.float("watchdog_ms", 50.0, 4.0..=1000.0),

@@ -68,6 +68,15 @@ pub fn check(cfg: &Config, problems: &mut Vec<Problem>) {
             );
         }
     }
+    if s.tool_axis.iter().map(|v| v * v).sum::<f64>() < 0.25 {
+        let msg = "servo.tool_axis is the direction the tool's z axis points in the base frame and must be a unit vector, e.g. [0.0, 0.0, -1.0] for a tool pointing down".to_string();
+        push(
+            problems,
+            "servo.tool_axis",
+            format!("{:?}", s.tool_axis),
+            msg,
+        );
+    }
     let u = &cfg.ursim;
     for (axis, name) in ["x", "y", "z"].iter().enumerate() {
         let (lo, hi) = (u.workspace_min_m[axis], u.workspace_max_m[axis]);

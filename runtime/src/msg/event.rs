@@ -65,9 +65,10 @@ pub enum Reason {
     GripperOutOfRange = 4,
     /// `t_obs` is older than `cadence.max_obs_age`.
     TooOld = 5,
-    /// `chunk_id` did not increase.
+    /// Not newer than the accepted chunks: it answers an older request or one this servo never
+    /// made, or was observed earlier (`schedule::ChunkOrder`).
     OutOfOrder = 6,
-    /// `len` is 0, above the contract maximum or below h_e.
+    /// `len` is 0, above `cadence.h_a` (or the contract maximum) or below h_e.
     BadLength = 7,
     /// The sender speaks another contract version.
     ContractMismatch = 8,
@@ -87,6 +88,8 @@ pub enum Reason {
     RobotNotRunning = 15,
     /// SIGTERM or SIGINT.
     Shutdown = 16,
+    /// A waypoint tilts the tool's z axis farther from `servo.tool_axis` than `servo.max_tilt_rad`.
+    OutsideOrientation = 17,
 }
 wire_enum!(
     Reason,
@@ -109,6 +112,7 @@ wire_enum!(
         FollowingError,
         RobotNotRunning,
         Shutdown,
+        OutsideOrientation,
     ]
 );
 

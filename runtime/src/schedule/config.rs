@@ -10,6 +10,8 @@ pub struct ScheduleConfig {
     pub mode: Mode,
     /// Actions executed per chunk.
     pub h_e: usize,
+    /// Actions a chunk holds at most: a longer one would run past its horizon once late.
+    pub h_a: usize,
     /// Period between actions `[ns]`.
     pub action_dt_ns: u64,
     /// Pipelined: actions due sooner than this are skipped `[ns]`.
@@ -30,6 +32,10 @@ pub struct ScheduleConfig {
     pub workspace_min_m: DVec3,
     /// Upper corner of the workspace box, base frame `[m]`.
     pub workspace_max_m: DVec3,
+    /// The tool's z axis at the reference orientation, base frame (unit length).
+    pub tool_axis: DVec3,
+    /// Largest tilt of a waypoint's tool z axis away from `tool_axis` `[rad]`.
+    pub max_tilt_rad: f64,
     /// Smallest gripper target `[m]`.
     pub gripper_min_m: f64,
     /// Largest gripper target `[m]`.
@@ -46,6 +52,7 @@ impl ScheduleConfig {
         Self {
             mode: c.mode,
             h_e: c.h_e as usize,
+            h_a: c.h_a as usize,
             action_dt_ns: c.action_dt_ns(),
             exec_latency_ns: ms(c.exec_latency_ms),
             max_obs_age_ns: ms(c.max_obs_age_ms),
@@ -56,6 +63,8 @@ impl ScheduleConfig {
             max_step_rad: s.max_step_rad,
             workspace_min_m: DVec3::from_array(s.workspace_min_m),
             workspace_max_m: DVec3::from_array(s.workspace_max_m),
+            tool_axis: DVec3::from_array(s.tool_axis).normalize_or(DVec3::NEG_Z),
+            max_tilt_rad: s.max_tilt_rad,
             gripper_min_m: s.gripper_min_m,
             gripper_max_m: s.gripper_max_m,
             period_ns: s.period_ns(),

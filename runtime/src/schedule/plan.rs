@@ -86,7 +86,7 @@ pub struct Rejection {
     /// The reason code of the `Rejected` event.
     pub reason: Reason,
     /// The offending value: length, period `[ns]`, action index, the request answered (chunk id
-    /// when free-running) for `OutOfOrder`, age `[s]`, step `[m]` or
+    /// when free-running) for `OutOfOrder`, age `[s]`, tilt `[rad]`, step `[m]` or
     /// `[rad]`, coordinate `[m]`, gripper width `[m]`.
     pub value: f64,
 }
@@ -110,7 +110,7 @@ pub fn plan_chunk(
         return Err(reject(Reason::ContractMismatch, f64::from(chunk.contract)));
     }
     let len = chunk.len as usize;
-    if len == 0 || len > MAX_ACTIONS || len < cfg.h_e {
+    if len == 0 || len > MAX_ACTIONS.min(cfg.h_a) || len < cfg.h_e {
         return Err(reject(Reason::BadLength, f64::from(chunk.len)));
     }
     if chunk.dt_ns != cfg.action_dt_ns {
@@ -169,6 +169,10 @@ pub fn plan_chunk(
         let (lo, hi) = (cfg.workspace_min_m, cfg.workspace_max_m);
         if let Some(i) = (0..3).find(|&i| p[i] < lo[i] || p[i] > hi[i]) {
             return Err(reject(Reason::OutsideWorkspace, p[i]));
+        }
+        let tilt_rad = (pose.orientation * DVec3::Z).angle_between(cfg.tool_axis);
+        if tilt_rad > cfg.max_tilt_rad {
+            return Err(reject(Reason::OutsideOrientation, tilt_rad));
         }
         plan.waypoints[k] = Waypoint {
             pose,

@@ -20,6 +20,7 @@ fn cfg(mode: Mode) -> ScheduleConfig {
     ScheduleConfig {
         mode,
         h_e: 4,
+        h_a: 16,
         action_dt_ns: DT_NS,
         exec_latency_ns: 20 * MS,
         max_obs_age_ns: 500 * MS,
@@ -30,6 +31,8 @@ fn cfg(mode: Mode) -> ScheduleConfig {
         max_step_rad: 0.2,
         workspace_min_m: DVec3::new(-0.5, -0.9, 0.0),
         workspace_max_m: DVec3::new(0.5, -0.2, 0.6),
+        tool_axis: DVec3::NEG_Z,
+        max_tilt_rad: 0.8,
         gripper_min_m: 0.0,
         gripper_max_m: 0.085,
         period_ns: PERIOD_NS,
@@ -368,6 +371,11 @@ fn each_rejection_names_its_reason_and_motion_continues() {
             chunk(11, t, [0.028, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0]),
             Reason::OutsideWorkspace,
         ),
+        // Tilting the tool 0.1 rad per action about base x leaves the 0.8 rad cone by the 8th.
+        (
+            chunk(11, t, [0.0, 0.0, 0.0, 0.1, 0.0, 0.0, 0.04]),
+            Reason::OutsideOrientation,
+        ),
         // Not newer than chunk 10: its own observation with no higher id, or an older one.
         (chunk(10, t10, STEP), Reason::OutOfOrder),
         (chunk(9, t10, STEP), Reason::OutOfOrder),
@@ -391,6 +399,14 @@ fn each_rejection_names_its_reason_and_motion_continues() {
         (
             ActionChunk {
                 len: MAX_ACTIONS as u32 + 1,
+                ..chunk(11, t, STEP)
+            },
+            Reason::BadLength,
+        ),
+        // Longer than h_a: once late it would run past the horizon the policy predicted for.
+        (
+            ActionChunk {
+                len: 17,
                 ..chunk(11, t, STEP)
             },
             Reason::BadLength,

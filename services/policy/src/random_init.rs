@@ -5,7 +5,8 @@
 //! Instead, as a trained checkpoint's statistics come from demonstrations, these come from the
 //! deployment: translation and rotation per action are small enough that even a network pushing
 //! one way at its full range stays inside `[servo]`'s workspace box for [`WANDER_S`] from
-//! `[world] home_tcp_m`, and never above `servo.max_step_m` / `max_step_rad`; the gripper spans
+//! `[world] home_tcp_m` (and its tool inside `servo.max_tilt_rad`), and never above
+//! `servo.max_step_m` / `max_step_rad`; the gripper spans
 //! its range; proprioception maps the workspace box, full-turn Euler angles and the gripper
 //! range to [-1, 1]. A checkpoint keeps its own statistics.
 
@@ -47,8 +48,9 @@ impl Stats {
         // Per axis: a step of a at most on every axis is sqrt(3) a long.
         let max_axis_m = MARGIN * s.max_step_m / 3f64.sqrt();
         let axis_m = (room_m / actions).min(max_axis_m);
-        // Rotation uses the same share of its own limit.
-        let axis_rad = MARGIN * s.max_step_rad / 3f64.sqrt() * (axis_m / max_axis_m);
+        // Rotation uses the same share of its own limit, and stays inside the tilt cone as long.
+        let axis_rad = (MARGIN * s.max_step_rad / 3f64.sqrt() * (axis_m / max_axis_m))
+            .min(MARGIN * s.max_tilt_rad / actions / 3f64.sqrt());
         let half = |v: f64| (v.max(MIN_RANGE / 2.0), v.max(MIN_RANGE / 2.0));
         let ((t_lo, t_hi), (r_lo, r_hi)) = (half(axis_m), half(axis_rad));
         let inset = (1.0 - MARGIN) / 2.0 * (s.gripper_max_m - s.gripper_min_m);

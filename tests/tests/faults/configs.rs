@@ -214,6 +214,11 @@ const RULES: &[(&str, &str, &str)] = &[
         "inverted or empty along x",
     ),
     (
+        "[servo]\ntool_axis = [0.0, 0.0, 0.0]\n",
+        "servo.tool_axis",
+        "must be a unit vector",
+    ),
+    (
         "[ursim]\nworkspace_min_m = [-1.0, -1.0, 1.5]\n",
         "ursim.workspace_min_m",
         "inverted or empty along z",
