@@ -2,7 +2,8 @@
 //! carry what a control-PC deployment relies on: Type=notify with a watchdog, restart on failure,
 //! the dedicated user, the shared config path, and the start order servo -> camera -> predictor ->
 //! policy. The service binaries are stood in by stubs (they are tested by their own tests); what
-//! is verified here is the units themselves.
+//! is verified here is the units themselves. Every service is sandboxed: `systemd-analyze
+//! security` scores each one's exposure at most 3.0 (of 10).
 
 use std::path::{Path, PathBuf};
 use std::process::Command;
@@ -110,5 +111,71 @@ fn services_start_in_dependency_order() {
             target.contains(&format!("flowrt-{s}.service")),
             "flowrt.target does not pull in {s}"
         );
+    }
+}
+
+/// The most `systemd-analyze security` may score a unit's exposure (0.0 safest, 10.0 unsandboxed;
+/// an unhardened unit scores 9.2). docs/install.md lists each unit's score.
+const MAX_EXPOSURE: f64 = 3.0;
+
+/// The number in `systemd-analyze security`'s "Overall exposure level for UNIT: N.N LABEL".
+fn overall_exposure(stdout: &str, unit: &str) -> Option<f64> {
+    let prefix = format!("Overall exposure level for {unit}: ");
+    let line = stdout.lines().find(|l| l.contains(&prefix))?;
+    let rest = &line[line.find(&prefix)? + prefix.len()..];
+    rest.split_whitespace().next()?.parse().ok()
+}
+
+#[test]
+fn every_unit_scores_an_exposure_of_at_most_3() {
+    let mut scores = Vec::new();
+    for s in SERVICES {
+        let name = format!("flowrt-{s}.service");
+        // --offline reads the file alone (no running systemd, the binary need not exist);
+        // --threshold (tenths) makes the exit status fail above MAX_EXPOSURE as well.
+        let out = Command::new("systemd-analyze")
+            .args([
+                "security",
+                "--offline=yes",
+                &format!("--threshold={}", (MAX_EXPOSURE * 10.0).round()),
+                "--no-pager",
+            ])
+            .arg(units_dir().join(&name))
+            .env("SYSTEMD_COLORS", "0")
+            .output()
+            .expect("systemd-analyze is needed (Debian package systemd); .ci/run installs it");
+        let stdout = String::from_utf8_lossy(&out.stdout);
+        let stderr = String::from_utf8_lossy(&out.stderr);
+        let score = overall_exposure(&stdout, &name).unwrap_or_else(|| {
+            panic!("{name}: no \"Overall exposure level\" in\n{stdout}\n{stderr}")
+        });
+        println!("{name}: exposure {score:.1}");
+        scores.push((name, score, out.status, stdout.into_owned()));
+    }
+    for (name, score, status, stdout) in &scores {
+        assert!(
+            *score <= MAX_EXPOSURE && status.success(),
+            "{name} scores an exposure of {score:.1} (at most {MAX_EXPOSURE:.1} allowed; \
+             systemd-analyze: {status}): its sandbox lost a setting\n{stdout}"
+        );
+    }
+}
+
+#[test]
+fn the_sandboxes_keep_what_iceoryx2_shares() {
+    // One flowrt user for all services, one /tmp/iceoryx2 and one /dev/shm: PrivateTmp= or
+    // RemoveIPC= would score better and cut the services off from each other.
+    for s in SERVICES {
+        let text = unit(&format!("flowrt-{s}.service"));
+        for line in [
+            "PrivateTmp=no",
+            "RemoveIPC=no",
+            "ReadWritePaths=/dev/shm -/tmp/iceoryx2",
+        ] {
+            assert!(
+                text.lines().any(|l| l == line),
+                "flowrt-{s}.service lacks {line}"
+            );
+        }
     }
 }
