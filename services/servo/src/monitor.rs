@@ -31,23 +31,18 @@ pub fn run(process: &mut Process) -> Result<Summary, ServoError> {
     let ep = Endpoints::from_config(&cfg.robot)?;
     let (producer, mut consumer) = RingBuffer::<Record>::new(RING_CAPACITY);
     let dropped = Arc::new(AtomicU64::new(0));
+    let heartbeat = Arc::new(AtomicU64::new(0));
     let thread_cfg = cfg.clone();
-    let thread_dropped = Arc::clone(&dropped);
+    let shared = servo_loop::Shared {
+        stop,
+        dropped: Arc::clone(&dropped),
+        heartbeat: Arc::clone(&heartbeat),
+    };
     let bus_done = Arc::new(AtomicBool::new(false));
     let (outbox, inbox, bus) = bus_thread::start(cfg.bus.namespace.clone(), Arc::clone(&bus_done))?;
     let servo = std::thread::Builder::new()
         .name("flowrt-servo".into())
-        .spawn(move || {
-            servo_loop::run(
-                &thread_cfg,
-                ep,
-                stop,
-                producer,
-                thread_dropped,
-                inbox,
-                outbox,
-            )
-        })
+        .spawn(move || servo_loop::run(&thread_cfg, ep, shared, producer, inbox, outbox))
         .map_err(|source| ServoError::Spawn {
             what: "servo",
             source,
@@ -57,8 +52,11 @@ pub fn run(process: &mut Process) -> Result<Summary, ServoError> {
         stats: Stats::new("other"),
         script: ep.script,
         last_upload: None,
+        upload: None,
+        ready: false,
     };
     let mut last_summary = Instant::now();
+    let mut last_beat = heartbeat.load(Ordering::Relaxed);
     loop {
         let finished = servo.is_finished();
         while let Ok(record) = consumer.pop() {
@@ -71,7 +69,13 @@ pub fn run(process: &mut Process) -> Result<Summary, ServoError> {
             last_summary = Instant::now();
             monitor.report(dropped.swap(0, Ordering::Relaxed));
         }
-        monitor.process.health().watchdog();
+        // The service watchdog watches the servo thread: once it runs its loop, a ping needs a
+        // tick (or a reconnect step) since the last look. Start-up is bounded by its timeouts.
+        let beat = heartbeat.load(Ordering::Relaxed);
+        if !monitor.ready || beat != last_beat {
+            monitor.process.health().watchdog();
+        }
+        last_beat = beat;
         std::thread::sleep(DRAIN_EVERY);
     }
     let result = servo.join().map_err(|_| ServoError::Panicked)?;
@@ -88,6 +92,10 @@ struct Monitor<'p> {
     stats: Stats,
     script: std::net::SocketAddr,
     last_upload: Option<Instant>,
+    /// A program upload in flight: it blocks for up to its timeouts, so not on this thread.
+    upload: Option<std::thread::JoinHandle<()>>,
+    /// The servo thread reported `Ready` (its loop runs).
+    ready: bool,
 }
 
 impl Monitor<'_> {
@@ -103,6 +111,7 @@ impl Monitor<'_> {
                     self.stats.set_sched("fifo");
                 }
                 tracing::info!(?pose, fifo_priority, "holding the pose; taking chunks");
+                self.ready = true;
                 self.process.ready("");
             }
             Record::Event(e) => log_event(&e),
@@ -117,15 +126,24 @@ impl Monitor<'_> {
         }
     }
 
-    /// Sends the servo program again (a protective stop ended it), at most every few seconds.
+    /// Sends the servo program again (a protective stop ended it), at most every few seconds, on
+    /// a thread of its own so that the watchdog pings go on.
     fn restart_program(&mut self) {
-        if self.last_upload.is_some_and(|t| t.elapsed() < UPLOAD_EVERY) {
+        let busy = self.upload.as_ref().is_some_and(|u| !u.is_finished());
+        if busy || self.last_upload.is_some_and(|t| t.elapsed() < UPLOAD_EVERY) {
             return;
         }
         self.last_upload = Some(Instant::now());
-        match robot_program::upload(self.script, IO_TIMEOUT) {
-            Ok(()) => tracing::info!("servo program sent again after the stop was cleared"),
-            Err(e) => tracing::warn!("restarting the servo program: {e}"),
+        let script = self.script;
+        let upload = std::thread::Builder::new()
+            .name("flowrt-upload".into())
+            .spawn(move || match robot_program::upload(script, IO_TIMEOUT) {
+                Ok(()) => tracing::info!("servo program sent again after the stop was cleared"),
+                Err(e) => tracing::warn!("restarting the servo program: {e}"),
+            });
+        match upload {
+            Ok(handle) => self.upload = Some(handle),
+            Err(e) => tracing::warn!("cannot start the program upload thread: {e}"),
         }
     }
 

@@ -5,7 +5,7 @@
 //! allocations ([`TickTiming::allocations`]), so the claim is checked on the running binary.
 
 use std::sync::Arc;
-use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::time::{Duration, Instant};
 
 use flowrt_runtime::alloc::thread_allocations;
@@ -33,6 +33,8 @@ const ROBOT_POLL_NS: u64 = 100_000;
 /// Reconnect backoff: first and longest delay.
 const BACKOFF_INITIAL: Duration = Duration::from_millis(100);
 const BACKOFF_MAX: Duration = Duration::from_secs(2);
+/// The reconnect backoff sleeps in slices this long, moving the heartbeat between them.
+const BACKOFF_SLICE: Duration = Duration::from_millis(100);
 
 /// The servo thread's ends of the bus thread's rings: only `rtrb`, which never allocates.
 struct Rings {
@@ -119,7 +121,7 @@ impl Pacer {
 /// Hands a record to the logging thread; a full ring drops it and counts the drop.
 struct Recorder {
     ring: Producer<Record>,
-    dropped: Arc<std::sync::atomic::AtomicU64>,
+    dropped: Arc<AtomicU64>,
 }
 
 impl Recorder {
@@ -130,16 +132,29 @@ impl Recorder {
     }
 }
 
+/// What the servo thread shares with the monitor: its stop flag, the record ring's drop count
+/// and its heartbeat (+1 per tick and per reconnect step; the monitor pings the service watchdog
+/// only while it moves).
+pub(super) struct Shared {
+    pub stop: &'static AtomicBool,
+    pub dropped: Arc<AtomicU64>,
+    pub heartbeat: Arc<AtomicU64>,
+}
+
 /// Runs the servo thread to its end; returns the SCHED_FIFO priority it ran at (0: none).
 pub(super) fn run(
     cfg: &Config,
     ep: Endpoints,
-    stop: &AtomicBool,
+    shared: Shared,
     ring: Producer<Record>,
-    dropped: Arc<std::sync::atomic::AtomicU64>,
     inbox: Inbox,
     outbox: Outbox,
 ) -> Result<u32, ServoError> {
+    let Shared {
+        stop,
+        dropped,
+        heartbeat,
+    } = shared;
     let report = flowrt_runtime::lifecycle::apply_rt("servo", &cfg.rt.servo)?;
     let mut recorder = Recorder { ring, dropped };
     let mut client = startup::connect(&ep, &cfg.servo)?;
@@ -162,6 +177,7 @@ pub(super) fn run(
     while stop_ticks < STOP_TICKS {
         let allocations_before = thread_allocations();
         let t = pacer.wait(&mut client, &mut link);
+        heartbeat.fetch_add(1, Ordering::Relaxed);
         if t.missed > 0 {
             let overrun = ServoEvent::new(
                 EventKind::Overrun,
@@ -226,7 +242,7 @@ pub(super) fn run(
             }
         }
         if link.dead && stopping_since.is_none() {
-            if !reconnect(&mut client, stop, &mut recorder) {
+            if !reconnect(&mut client, stop, &heartbeat, &mut recorder) {
                 break;
             }
             link = Link::new(&client);
@@ -249,17 +265,28 @@ fn publish_event(ports: &mut Rings, recorder: &mut Recorder, event: ServoEvent) 
 }
 
 /// Reconnects with exponential backoff until it works or a stop is asked for; true on success.
-fn reconnect(client: &mut Client, stop: &AtomicBool, recorder: &mut Recorder) -> bool {
+/// Each attempt is bounded by the client's timeouts; the backoff sleeps in heartbeat slices.
+fn reconnect(
+    client: &mut Client,
+    stop: &AtomicBool,
+    heartbeat: &AtomicU64,
+    recorder: &mut Recorder,
+) -> bool {
     client.shutdown();
     let mut backoff = Backoff::new(BACKOFF_INITIAL, BACKOFF_MAX);
     let mut attempts = 0;
     while !stop.load(Ordering::Relaxed) {
         attempts += 1;
+        heartbeat.fetch_add(1, Ordering::Relaxed);
         if client.reconnect().is_ok() {
             recorder.push(Record::Reconnected { attempts });
             return true;
         }
-        std::thread::sleep(backoff.next_delay());
+        let until = Instant::now() + backoff.next_delay();
+        while Instant::now() < until && !stop.load(Ordering::Relaxed) {
+            heartbeat.fetch_add(1, Ordering::Relaxed);
+            std::thread::sleep(BACKOFF_SLICE.min(until - Instant::now()));
+        }
     }
     false
 }

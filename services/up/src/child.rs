@@ -46,6 +46,8 @@ pub struct Supervised {
     pub restarts: u32,
     backoff: Duration,
     pub status: Option<String>,
+    /// The newest watchdog ping (or the spawn).
+    last_ping: Instant,
 }
 
 impl Supervised {
@@ -70,6 +72,7 @@ impl Supervised {
             restarts: 0,
             backoff: BACKOFF_START,
             status: None,
+            last_ping: Instant::now(),
         })
     }
 
@@ -79,6 +82,7 @@ impl Supervised {
         cmd.arg("--config")
             .arg(&self.config)
             .env("NOTIFY_SOCKET", self.socket.path())
+            .env("WATCHDOG_USEC", self.spec.watchdog.as_micros().to_string())
             .stdin(Stdio::null())
             .process_group(0);
         if let Some(path) = &self.log {
@@ -105,6 +109,7 @@ impl Supervised {
         }
         let child = cmd.spawn()?;
         self.child = Some(child);
+        self.last_ping = Instant::now();
         self.state = State::Starting {
             since: Instant::now(),
         };
@@ -126,6 +131,9 @@ impl Supervised {
     /// Reads its notifications and updates the state.
     pub fn poll_notes(&mut self) -> Notes {
         let notes = self.socket.poll();
+        if notes.watchdog_pings > 0 {
+            self.last_ping = Instant::now();
+        }
         if let Some(s) = &notes.status {
             self.status = Some(s.clone());
         }
@@ -137,6 +145,20 @@ impl Supervised {
             }
         }
         notes
+    }
+
+    /// How long a ready child has not pinged its watchdog, once that exceeds its period.
+    pub fn watchdog_expired(&self, now: Instant) -> Option<Duration> {
+        let silent = now.duration_since(self.last_ping);
+        (matches!(self.state, State::Running { .. }) && silent > self.spec.watchdog)
+            .then_some(silent)
+    }
+
+    /// SIGKILLs a hung child (a stopped one too, which SIGABRT would not reach) and reaps it.
+    pub fn kill(&mut self) -> Option<ExitStatus> {
+        let mut child = self.child.take()?;
+        let _ = child.kill();
+        child.wait().ok()
     }
 
     /// If the process has exited, reaps it and returns its status.

@@ -14,6 +14,9 @@ pub struct ServiceSpec {
     pub binary: &'static str,
     /// How long it may take to report ready (model warm-up is slow on 2 cores).
     pub ready_timeout: Duration,
+    /// Its `$WATCHDOG_USEC`, as `WatchdogSec=` of its unit in deploy/systemd: once ready, a child
+    /// that does not ping for this long is killed and restarted, as systemd would.
+    pub watchdog: Duration,
     /// Stopped before everything else on shutdown (the servo: the arm stops first).
     pub stops_first: bool,
     /// Takes `--summary-json FILE` (see [`super::SUMMARY_DIR_ENV`]).
@@ -31,12 +34,14 @@ const fn spec(
     name: &'static str,
     binary: &'static str,
     ready_s: u64,
+    watchdog_s: u64,
     stops_first: bool,
 ) -> ServiceSpec {
     ServiceSpec {
         name,
         binary,
         ready_timeout: Duration::from_secs(ready_s),
+        watchdog: Duration::from_secs(watchdog_s),
         stops_first,
         summary_json: false,
     }
@@ -47,19 +52,19 @@ const fn spec(
 fn needed(cfg: &Config) -> Vec<ServiceSpec> {
     let mut services = Vec::new();
     if cfg.robot.kind == RobotKind::Sim {
-        services.push(spec("ursim", "flowrt-ursim", 10, false));
+        services.push(spec("ursim", "flowrt-ursim", 10, 10, false));
     }
     services.push(ServiceSpec {
         summary_json: true,
-        ..spec("servo", "flowrt-servo", 30, true)
+        ..spec("servo", "flowrt-servo", 30, 5, true)
     });
-    services.push(spec("camera", "flowrt-camera", 30, false));
-    services.push(spec("predictor", "flowrt-predictor", 120, false));
+    services.push(spec("camera", "flowrt-camera", 30, 2, false));
+    services.push(spec("predictor", "flowrt-predictor", 120, 10, false));
     if cfg.policy.backend == PolicyBackend::Rust {
-        services.push(spec("policy", "flowrt-policy", 120, false));
+        services.push(spec("policy", "flowrt-policy", 120, 10, false));
     }
     if cfg.recorder.enabled {
-        services.push(spec("recorder", "flowrt-recorder", 10, false));
+        services.push(spec("recorder", "flowrt-recorder", 10, 10, false));
     }
     services
 }
@@ -87,6 +92,25 @@ impl Plan {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn each_watchdog_is_the_one_its_systemd_unit_sets() {
+        let cfg = Config::from_toml_str("[recorder]\nenabled = true\n", "t.toml").unwrap();
+        let units = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../deploy/systemd");
+        let plan = Plan::for_config(&cfg);
+        let services: Vec<_> = plan.services.iter().filter(|s| s.name != "ursim").collect();
+        assert_eq!(services.len(), 5, "{services:?}");
+        for spec in services {
+            let unit = std::fs::read_to_string(units.join(format!("{}.service", spec.binary)))
+                .unwrap_or_else(|e| panic!("the unit of {}: {e}", spec.binary));
+            let sec = unit
+                .lines()
+                .find_map(|l| l.strip_prefix("WatchdogSec="))
+                .and_then(|v| v.strip_suffix('s')?.parse::<u64>().ok())
+                .unwrap_or_else(|| panic!("{} has no WatchdogSec=Ns", spec.binary));
+            assert_eq!(spec.watchdog, Duration::from_secs(sec), "{}", spec.binary);
+        }
+    }
 
     #[test]
     fn a_simulated_robot_starts_the_simulator_first() {

@@ -165,7 +165,18 @@ impl Supervisor {
             child.poll_notes();
             match child.state {
                 State::Starting { .. } | State::Running { .. } => {
-                    if let Some(status) = child.exited() {
+                    if let Some(silent) = child.watchdog_expired(now) {
+                        child.kill();
+                        let wait = child.schedule_restart(now);
+                        say(&format!(
+                            "flowrt up: {} sent no watchdog ping for {} ms (WATCHDOG_USEC {} ms): killed, as systemd would; restart {} in {} ms",
+                            child.spec.name,
+                            silent.as_millis(),
+                            child.spec.watchdog.as_millis(),
+                            child.restarts,
+                            wait.as_millis()
+                        ));
+                    } else if let Some(status) = child.exited() {
                         let wait = child.schedule_restart(now);
                         say(&format!(
                             "flowrt up: {} exited ({status}); restart {} in {} ms",

@@ -398,3 +398,54 @@ fn a_killed_servo_is_stopped_by_the_robot_watchdog_and_its_restart_holds_the_pos
         up.log()
     );
 }
+
+/// Fault: SIGSTOP of flowrt-camera under `flowrt up`: a hung process, alive and silent.
+/// Expected: `flowrt up` gives each child its unit's `WATCHDOG_USEC` (the camera's 2 s); with no
+/// ping for that long it kills the camera and restarts it, as systemd does on `WatchdogSec=`,
+/// and the new camera comes up. Measures: SIGSTOP -> the kill, against the watchdog period plus
+/// the launcher's poll.
+#[test]
+fn a_hung_service_that_stops_pinging_its_watchdog_is_killed_and_restarted() {
+    let test = "faults/processes.rs: a_hung_service_that_stops_pinging_its_watchdog_is_killed_and_restarted";
+    let _one = one_at_a_time();
+    let mut up = Up::start(
+        "hung_camera",
+        &[
+            ("policy", "backend = \"external\""),
+            ("recorder", "enabled = false"),
+        ],
+    );
+    up.wait_all_ready();
+    let pid = up.pid("camera");
+    let from_line = up.log_len();
+    let t0 = now_ns();
+    // SAFETY: kill(2) on a pid flowrt up reported for its child.
+    assert_eq!(
+        unsafe { libc::kill(pid, libc::SIGSTOP) },
+        0,
+        "SIGSTOP {pid}"
+    );
+    let line = up.until_log(Duration::from_secs(20), from_line, None, |l| {
+        l.starts_with("flowrt up: camera sent no watchdog ping")
+    });
+    let killed = now_ns();
+    println!("{line}");
+    let new_pid = up.wait_up("camera", from_line, None);
+    assert_ne!(new_pid, pid, "the hung camera was not replaced");
+    // The launcher polls its children every few ms; the period is the unit's 2 s.
+    let reaction_ms = (killed - t0) as f64 * 1e-6;
+    assert!(
+        (2_000.0..4_000.0).contains(&reaction_ms),
+        "killed {reaction_ms:.0} ms after the SIGSTOP, not after its 2 s watchdog"
+    );
+    Reaction::new("SIGSTOP flowrt-camera (hung, no watchdog ping)", test)
+        .expected("killed after its WATCHDOG_USEC (2 s) and restarted, as systemd would")
+        .measured(t0, killed)
+        .append();
+    let status = up.stop();
+    assert!(
+        status.success(),
+        "flowrt up exited {status}; log:\n{}",
+        up.log()
+    );
+}
