@@ -148,6 +148,9 @@ pub enum SendError {
     Io(io::Error),
 }
 
+/// Socket reads one [`Client::poll`] makes at most (each up to the framer's free space).
+const MAX_FILLS_PER_POLL: usize = 8;
+
 /// What the client saw since it was created (kept across reconnects).
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
 pub struct ClientCounters {
@@ -227,6 +230,9 @@ impl Client {
         stream
             .set_read_timeout(Some(config.reply_timeout))
             .map_err(io("setting a read timeout"))?;
+        stream
+            .set_write_timeout(Some(config.reply_timeout))
+            .map_err(io("setting a write timeout"))?;
         let mut setup = Setup {
             addr,
             stream,
@@ -322,7 +328,9 @@ impl Client {
         mut on_sample: impl FnMut(&RobotSample),
     ) -> Result<bool, LinkError> {
         let mut fresh = false;
-        loop {
+        // Bounded: a peer that sends faster than we read cannot keep the tick in here; what is
+        // left waits in the socket for the next poll.
+        for _ in 0..MAX_FILLS_PER_POLL {
             match self.framer.fill(&mut self.stream) {
                 Ok(0) => return Err(LinkError::Closed),
                 Ok(_) => fresh |= self.drain(&mut on_sample)?,
@@ -347,7 +355,6 @@ impl Client {
                 }
             };
             self.counters.packages += 1;
-            self.last_package_at = Instant::now();
             match decode(package, Sender::Controller) {
                 Ok(Message::Data { recipe_id, payload }) => {
                     let mut next = self.sample;
@@ -356,6 +363,9 @@ impl Client {
                         .decode(recipe_id, payload, |i, v| next.set(i, v))
                     {
                         Ok(()) => {
+                            // Only a state package of our recipe shows a live controller: any
+                            // framed garbage would keep a dead link "alive".
+                            self.last_package_at = Instant::now();
                             self.sample = next;
                             on_sample(&self.sample);
                             self.samples += 1;

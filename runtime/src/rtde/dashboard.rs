@@ -14,10 +14,13 @@
 use super::modes::{RobotMode, SafetyMode};
 use std::io::{self, BufRead, BufReader, Write};
 use std::net::{SocketAddr, TcpStream};
-use std::time::Duration;
+use std::time::{Duration, Instant};
 
 /// The greeting every dashboard connection starts with.
 pub const GREETING: &str = "Connected: Universal Robots Dashboard Server";
+
+/// The longest answer line taken; the controller's are well under 200 bytes.
+pub const MAX_LINE: usize = 1024;
 
 #[derive(Debug, thiserror::Error)]
 pub enum DashboardError {
@@ -41,6 +44,10 @@ pub enum DashboardError {
         command: String,
         source: io::Error,
     },
+    #[error(
+        "dashboard at {addr}: the answer to '{command}' ran past {MAX_LINE} bytes without a line end: is robot.dashboard_port the dashboard server?"
+    )]
+    TooLong { addr: SocketAddr, command: String },
     #[error("dashboard at {addr} closed the connection on '{command}'")]
     Closed { addr: SocketAddr, command: String },
     #[error("dashboard at {addr}: '{command}' was answered '{answer}', expected '{expected}...'")]
@@ -109,31 +116,59 @@ impl Dashboard {
         self.read_line(command)
     }
 
+    /// One answer line, bounded in time (the whole line within the timeout, however slowly it
+    /// drips in) and in length ([`MAX_LINE`]).
     fn read_line(&mut self, command: &str) -> Result<String, DashboardError> {
-        let mut line = String::new();
-        match self.reader.read_line(&mut line) {
-            Ok(0) => Err(DashboardError::Closed {
-                addr: self.addr,
-                command: command.into(),
-            }),
-            Ok(_) => Ok(line.trim_end().to_string()),
-            Err(e)
-                if matches!(
-                    e.kind(),
-                    io::ErrorKind::WouldBlock | io::ErrorKind::TimedOut
-                ) =>
-            {
-                Err(DashboardError::Timeout {
-                    addr: self.addr,
-                    command: command.into(),
-                    timeout: self.timeout,
-                })
+        let deadline = Instant::now() + self.timeout;
+        let mut line = Vec::new();
+        let (addr, command) = (self.addr, command.to_string());
+        loop {
+            let left = deadline.saturating_duration_since(Instant::now());
+            let timeout = || DashboardError::Timeout {
+                addr,
+                command: command.clone(),
+                timeout: self.timeout,
+            };
+            if left.is_zero() {
+                return Err(timeout());
             }
-            Err(source) => Err(DashboardError::Io {
-                addr: self.addr,
-                command: command.into(),
+            let io = |source| DashboardError::Io {
+                addr,
+                command: command.clone(),
                 source,
-            }),
+            };
+            self.reader
+                .get_ref()
+                .set_read_timeout(Some(left))
+                .map_err(io)?;
+            let buf = match self.reader.fill_buf() {
+                Ok(buf) => buf,
+                Err(e)
+                    if matches!(
+                        e.kind(),
+                        io::ErrorKind::WouldBlock | io::ErrorKind::TimedOut
+                    ) =>
+                {
+                    return Err(timeout());
+                }
+                Err(e) if e.kind() == io::ErrorKind::Interrupted => continue,
+                Err(source) => return Err(io(source)),
+            };
+            if buf.is_empty() {
+                return Err(DashboardError::Closed { addr, command });
+            }
+            let (taken, done) = match buf.iter().position(|&b| b == b'\n') {
+                Some(i) => (i + 1, true),
+                None => (buf.len(), false),
+            };
+            line.extend_from_slice(&buf[..taken]);
+            self.reader.consume(taken);
+            if line.len() > MAX_LINE {
+                return Err(DashboardError::TooLong { addr, command });
+            }
+            if done {
+                return Ok(String::from_utf8_lossy(&line).trim_end().to_string());
+            }
         }
     }
 
@@ -209,5 +244,60 @@ impl Dashboard {
             command: command.into(),
             answer,
         })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use std::net::TcpListener;
+
+    /// A dashboard that greets, then answers every command with `answer`, `chunk` bytes at a time
+    /// every `every`.
+    fn server(answer: Vec<u8>, chunk: usize, every: Duration) -> SocketAddr {
+        let listener = TcpListener::bind("127.0.0.1:0").unwrap();
+        let addr = listener.local_addr().unwrap();
+        std::thread::spawn(move || {
+            let (mut s, _) = listener.accept().unwrap();
+            s.write_all(format!("{GREETING}\n").as_bytes()).unwrap();
+            let mut buf = [0u8; 64];
+            let _ = std::io::Read::read(&mut s, &mut buf);
+            for part in answer.chunks(chunk) {
+                if s.write_all(part).is_err() {
+                    return;
+                }
+                std::thread::sleep(every);
+            }
+        });
+        addr
+    }
+
+    #[test]
+    fn an_answer_dripping_in_slower_than_the_timeout_is_a_timeout() {
+        // Every byte comes well within the timeout; the line never ends in time.
+        let addr = server(vec![b'x'; 200], 1, Duration::from_millis(20));
+        let timeout = Duration::from_millis(300);
+        let mut dash = Dashboard::connect(addr, timeout).unwrap();
+        let start = Instant::now();
+        let e = dash.command("robotmode").unwrap_err();
+        assert!(matches!(e, DashboardError::Timeout { .. }), "{e}");
+        assert!(
+            start.elapsed() < Duration::from_secs(2),
+            "{:?}",
+            start.elapsed()
+        );
+    }
+
+    #[test]
+    fn an_endless_answer_line_is_refused_at_its_bound() {
+        let addr = server(vec![b'x'; 64 * 1024], 4096, Duration::ZERO);
+        let mut dash = Dashboard::connect(addr, Duration::from_secs(5)).unwrap();
+        let e = dash.command("robotmode").unwrap_err();
+        assert!(matches!(e, DashboardError::TooLong { .. }), "{e}");
+        assert!(
+            e.to_string()
+                .contains("is robot.dashboard_port the dashboard server"),
+            "{e}"
+        );
     }
 }

@@ -1,7 +1,8 @@
 //! The fault-injection control channel: one command per line, answered `ok ...` or `error: ...`.
 //!
 //! Commands: `protective-stop`, `estop`, `estop-release`, `delay MS [JITTER_MS]`, `drop N`,
-//! `freeze on|off`, `close`, `refuse on|off`, `jog DQ0 .. DQ5` (rad, with no program running, as
+//! `freeze on|off`, `garbage on|off` (framed packages of no recipe instead of data), `close`,
+//! `refuse on|off`, `jog DQ0 .. DQ5` (rad, with no program running, as
 //! from the pendant), `counters`, `state`.
 
 use super::line_server::{self, After};
@@ -81,6 +82,10 @@ pub fn command(sim: &Sim, line: &str) -> String {
             sim.faults().refuse = on;
             "ok".into()
         }),
+        Some("garbage") => on_off(words.next()).map(|on| {
+            sim.faults().garbage = on;
+            "ok".into()
+        }),
         Some("close") => {
             sim.close_sessions();
             Ok("ok".into())
@@ -120,7 +125,7 @@ pub fn command(sim: &Sim, line: &str) -> String {
             ))
         }
         other => Err(format!(
-            "error: unknown command {other:?}; try protective-stop, estop, estop-release, delay, drop, freeze, close, refuse, jog, counters, state"
+            "error: unknown command {other:?}; try protective-stop, estop, estop-release, delay, drop, freeze, garbage, close, refuse, jog, counters, state"
         )),
     };
     result.unwrap_or_else(|e| e)

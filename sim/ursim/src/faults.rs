@@ -15,6 +15,9 @@ pub struct Faults {
     pub frozen: bool,
     /// New RTDE connections are closed at once while set.
     pub refuse: bool,
+    /// Each output package goes out framed but under a recipe id no client set up: bytes that a
+    /// framer splits fine and no decoder can use.
+    pub garbage: bool,
 }
 
 impl Faults {

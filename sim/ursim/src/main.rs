@@ -236,6 +236,7 @@ fn run(process: &mut Process, cli: Cli) -> Result<Summary> {
         drop_remaining: cli.drop,
         frozen: cli.freeze,
         refuse: cli.refuse_connections,
+        garbage: false,
     };
     let (sim, running) = sim::start(host, &ports, cfg, faults)?;
     let script: Vec<String> = running.script.iter().map(ToString::to_string).collect();

@@ -143,6 +143,10 @@ impl Sim {
                     .encode(&mut bytes, |i, _| out.sources[i].value(snap))
                 {
                     Ok(_) => {
+                        if self.faults().garbage {
+                            // The recipe id follows the 3-byte header; ids count up from 1.
+                            bytes[3] = u8::MAX;
+                        }
                         s.send(self, bytes);
                         self.counters.data_sent.fetch_add(1, Ordering::Relaxed);
                     }

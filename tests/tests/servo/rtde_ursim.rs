@@ -428,6 +428,43 @@ fn a_silent_link_is_detected_and_the_client_reconnects_with_backoff() {
 }
 
 #[test]
+fn framed_garbage_does_not_keep_a_dead_link_alive() {
+    let _one = flowrt_tests::exclusive();
+    let sim = Ursim::start(&[]);
+    let mut client = connect(&sim);
+    poll_until(
+        &mut client,
+        Duration::from_secs(5),
+        "the first package",
+        |_| true,
+    );
+    assert_eq!(sim.control("garbage on"), "ok");
+    std::thread::sleep(Duration::from_millis(50));
+    client.poll().expect("garbage is not a closed link");
+    let (samples, packages) = (client.samples(), client.counters().packages);
+    std::thread::sleep(Duration::from_millis(100));
+    client.poll().expect("garbage is not a closed link");
+    assert!(
+        client.counters().packages > packages + 20,
+        "the controller kept sending framed packages"
+    );
+    assert_eq!(
+        client.samples(),
+        samples,
+        "a foreign recipe decoded as state"
+    );
+    assert!(
+        client.is_silent(Instant::now()),
+        "100 ms of packages no decoder can use is a silent link"
+    );
+    assert_eq!(sim.control("garbage off"), "ok");
+    poll_until(&mut client, Duration::from_secs(5), "state again", |c| {
+        c.samples() > samples
+    });
+    assert!(!client.is_silent(Instant::now()));
+}
+
+#[test]
 fn dropped_packages_leave_a_gap_of_exactly_that_many_periods() {
     let _one = flowrt_tests::exclusive();
     let sim = Ursim::start(&[]);
