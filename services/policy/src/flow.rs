@@ -13,32 +13,43 @@ pub enum FlowError {
     #[error(transparent)]
     Encoding(#[from] UnknownCode),
     #[error(
-        "flow holds {found} masks of {height}x{width}, the policy expects {expected} (cadence.h_f): run predictor and policy with one config"
+        "flow holds {found} masks of {height}x{width}, the policy expects {expected} of {expected_height}x{expected_width} (cadence.h_f and the predictor preset's mask size): run predictor and policy with one config"
     )]
     Shape {
         found: u32,
         height: u32,
         width: u32,
         expected: usize,
+        expected_height: usize,
+        expected_width: usize,
     },
     #[error("flow payload holds {found} bytes, its header describes {needed}")]
     Truncated { found: usize, needed: usize },
 }
 
-/// Whether a flow with `header` and `payload_len` bytes fits a policy built for `h_f` masks.
-pub fn check(header: &FlowHeader, payload_len: usize, h_f: usize) -> Result<(), FlowError> {
+/// Whether a flow with `header` and `payload_len` bytes fits a policy built for `h_f` masks of
+/// `hw` = (height, width).
+pub fn check(
+    header: &FlowHeader,
+    payload_len: usize,
+    h_f: usize,
+    hw: (usize, usize),
+) -> Result<(), FlowError> {
     if header.contract != CONTRACT_VERSION {
         return Err(FlowError::Contract {
             found: header.contract,
         });
     }
     FlowEncoding::try_from(header.encoding)?;
-    if header.h_f as usize != h_f || header.height == 0 || header.width == 0 {
+    let found_hw = (header.height as usize, header.width as usize);
+    if header.h_f as usize != h_f || found_hw != hw {
         return Err(FlowError::Shape {
             found: header.h_f,
             height: header.height,
             width: header.width,
             expected: h_f,
+            expected_height: hw.0,
+            expected_width: hw.1,
         });
     }
     if payload_len < header.payload_len() {
@@ -92,18 +103,28 @@ mod tests {
 
     #[test]
     fn a_flow_of_another_shape_is_named_and_rejected() {
-        assert_eq!(check(&header(16), 64, 16), Ok(()));
-        let e = check(&header(8), 32, 16).unwrap_err();
-        assert!(e.to_string().contains("expects 16 (cadence.h_f)"), "{e}");
+        assert_eq!(check(&header(16), 64, 16, (2, 2)), Ok(()));
+        let e = check(&header(8), 32, 16, (2, 2)).unwrap_err();
+        assert!(e.to_string().contains("expects 16 of 2x2"), "{e}");
+        // The right count at another resolution: the flow CNN would take it and compute nonsense.
+        let e = check(&header(16), 64, 16, (4, 1)).unwrap_err();
+        assert!(
+            e.to_string()
+                .contains("16 masks of 2x2, the policy expects 16 of 4x1"),
+            "{e}"
+        );
         assert!(matches!(
-            check(&header(16), 10, 16),
+            check(&header(16), 10, 16, (2, 2)),
             Err(FlowError::Truncated { .. })
         ));
         let odd = FlowHeader {
             encoding: 9,
             ..header(16)
         };
-        assert!(matches!(check(&odd, 64, 16), Err(FlowError::Encoding(_))));
+        assert!(matches!(
+            check(&odd, 64, 16, (2, 2)),
+            Err(FlowError::Encoding(_))
+        ));
     }
 
     #[test]

@@ -119,7 +119,8 @@ impl PolicyModel {
         self.cfg.flow.h_f
     }
 
-    /// Mask (height, width) of the flow assumed when none has arrived.
+    /// Mask (height, width) of the flow input: the predictor preset's, which every flow must have
+    /// (and the blank flow assumed when none has arrived).
     pub fn flow_hw(&self) -> (usize, usize) {
         self.flow_hw
     }

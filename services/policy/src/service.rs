@@ -142,7 +142,7 @@ impl Inputs {
             }
         }
         while let Some(f) = self.flows.receive()? {
-            match flow::check(f.header(), f.payload().len(), model.h_f()) {
+            match flow::check(f.header(), f.payload().len(), model.h_f(), model.flow_hw()) {
                 Ok(()) => self.flow = Some(f),
                 Err(e) => self.flow_skips.skip(&e),
             }

@@ -225,7 +225,8 @@ impl ServoTick {
         };
         match (self.fault, detected) {
             (old, Some(reason)) if old != Some(reason) => self.enter_fault(reason, now_ns),
-            (Some(_), None) if safety::at_rest(&state) => {
+            // Cleared only at rest on a finite measured pose: the interpolator re-anchors there.
+            (Some(_), None) if safety::at_rest(&state) && finite(&measured) => {
                 self.fault = None;
                 self.sched.reset();
                 self.interp.reset(measured);
@@ -271,8 +272,7 @@ impl ServoTick {
     fn hold_faulted(&mut self, measured_ur: Option<[f64; 6]>) {
         let measured = measured_ur.map(TcpPose::from_ur);
         if let (Some(ur), Some(pose)) = (measured_ur, measured)
-            && pose.position_m.is_finite()
-            && pose.orientation.is_finite()
+            && finite(&pose)
         {
             self.interp.reset(pose);
             self.command.target = ur;
@@ -330,6 +330,11 @@ impl ServoTick {
         self.command.gripper_target_m = self.gripper_target_m;
         self.commanded = Some(step.pose);
     }
+}
+
+/// Whether a pose is a place the interpolator can start from.
+fn finite(pose: &TcpPose) -> bool {
+    pose.position_m.is_finite() && pose.orientation.is_finite()
 }
 
 /// The scheduler's events, copied out so the tick can number them while the scheduler is borrowed.
@@ -441,6 +446,38 @@ mod tests {
         assert!(translation < 1e-4, "missed a waypoint by {translation} m");
         let rotation = worst_miss_after_the_first_chunk([0.0, 0.0, 0.0, 0.0, 0.0, 0.02, 0.04]);
         assert!(rotation < 1e-4, "missed a waypoint by {rotation} rad");
+    }
+
+    #[test]
+    fn a_fault_never_clears_onto_a_non_finite_measured_pose() {
+        let cfg = Config::embedded();
+        let mut tick = ServoTick::new(&cfg, TcpPose::from_ur(HOME), 0.0).unwrap();
+        let live = RobotSample {
+            actual_tcp_pose: HOME,
+            robot_mode: 7,
+            safety_mode: 1,
+            runtime_state: 2,
+            safety_status_bits: 1,
+            ..RobotSample::default()
+        };
+        let input = |sample, link_up, now_ns| TickInput {
+            now_ns,
+            sample,
+            sample_host_ns: now_ns,
+            link_up,
+            chunk: None,
+        };
+        tick.update(&input(&live, false, PERIOD_NS));
+        assert_eq!(tick.fault(), Some(Reason::LinkLost));
+        // Back, at rest, but the pose is garbage: stay faulted, command nothing non-finite.
+        let mut broken = live;
+        broken.actual_tcp_pose[1] = f64::NAN;
+        let out = tick.update(&input(&broken, true, 2 * PERIOD_NS)).clone();
+        assert_eq!(tick.fault(), Some(Reason::LinkLost), "cleared onto NaN");
+        assert!(out.command.target.iter().all(|v| v.is_finite()));
+        let out = tick.update(&input(&live, true, 3 * PERIOD_NS)).clone();
+        assert_eq!(tick.fault(), None, "a finite pose at rest clears it");
+        assert!(out.command.target.iter().all(|v| v.is_finite()));
     }
 
     #[test]
