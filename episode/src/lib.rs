@@ -10,9 +10,11 @@ mod image;
 pub mod json;
 mod metrics;
 mod read;
+mod recover;
 mod write;
 
 pub use image::RawImage;
 pub use metrics::{EpisodeMetrics, jerkiness, metrics};
 pub use read::{EpisodeInfo, ReadError, Recording};
+pub use recover::RecoveryStats;
 pub use write::{Channel, EpisodeWriter, RecordError, SUMMARY_METADATA, UnixClock};

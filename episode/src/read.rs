@@ -7,6 +7,7 @@ use std::path::{Path, PathBuf};
 use enumset::enum_set;
 use mcap::read::Options;
 
+use super::recover::{RecoveryStats, salvage};
 use super::write::SUMMARY_METADATA;
 
 /// An episode could not be read.
@@ -19,6 +20,14 @@ pub enum ReadError {
         path: PathBuf,
         /// The OS error.
         source: std::io::Error,
+    },
+    /// `recover` was asked to write over the file it reads.
+    #[error(
+        "cannot recover {path} into itself: it is read while the copy is written; give --out another file"
+    )]
+    InPlace {
+        /// The file.
+        path: PathBuf,
     },
     /// Not an MCAP file, or damaged before its first chunk.
     #[error("{path} is not a readable MCAP recording: {source}")]
@@ -158,14 +167,41 @@ impl Recording {
         Ok(info)
     }
 
-    /// Rewrites every readable message into a complete file at `out` (with index and summary).
-    pub fn recover(&self, out: &Path) -> Result<u64, ReadError> {
-        self.copy_to(out, |n| {
-            let mut meta = BTreeMap::new();
-            meta.insert("recovered_from".to_owned(), self.path.display().to_string());
-            meta.insert("messages".to_owned(), n.to_string());
-            meta
-        })
+    /// Rewrites every message that still decodes into a complete file at `out` (with index and
+    /// summary), past corrupt records, which are skipped and counted. `out` must be another file:
+    /// this one stays mapped while the copy is written.
+    pub fn recover(&self, out: &Path) -> Result<RecoveryStats, ReadError> {
+        if same_file(&self.path, out) {
+            return Err(ReadError::InPlace {
+                path: self.path.clone(),
+            });
+        }
+        if !self.map.starts_with(mcap::MAGIC) {
+            return Err(self.mcap_err(mcap::McapError::BadMagic));
+        }
+        let mut writer = self.writer(out)?;
+        let stats = salvage(&self.map, |m| writer.write(m)).map_err(|e| self.mcap_err(e))?;
+        let mut meta = BTreeMap::new();
+        meta.insert("recovered_from".to_owned(), self.path.display().to_string());
+        meta.insert("messages".to_owned(), stats.messages.to_string());
+        meta.insert(
+            "corrupt_regions".to_owned(),
+            stats.corrupt_regions.to_string(),
+        );
+        meta.insert("skipped_bytes".to_owned(), stats.skipped_bytes.to_string());
+        finish(writer, meta).map_err(|e| self.mcap_err(e))?;
+        Ok(stats)
+    }
+
+    fn writer(
+        &self,
+        out: &Path,
+    ) -> Result<mcap::Writer<std::io::BufWriter<std::fs::File>>, ReadError> {
+        let file = std::fs::File::create(out).map_err(|source| ReadError::Io {
+            path: out.to_owned(),
+            source,
+        })?;
+        mcap::Writer::new(std::io::BufWriter::new(file)).map_err(|e| self.mcap_err(e))
     }
 
     /// Rewrites the episode into `out` with `extra` added to its summary (e.g. what a demo was).
@@ -185,25 +221,18 @@ impl Recording {
         out: &Path,
         summary: impl FnOnce(u64) -> BTreeMap<String, String>,
     ) -> Result<u64, ReadError> {
-        let io = |source| ReadError::Io {
-            path: out.to_owned(),
-            source,
-        };
-        let file = std::fs::File::create(out).map_err(io)?;
-        let mut writer =
-            mcap::Writer::new(std::io::BufWriter::new(file)).map_err(|e| self.mcap_err(e))?;
+        if same_file(&self.path, out) {
+            return Err(ReadError::InPlace {
+                path: self.path.clone(),
+            });
+        }
+        let mut writer = self.writer(out)?;
         let mut n = 0;
         for m in self.messages()? {
             writer.write(&m).map_err(|e| self.mcap_err(e))?;
             n += 1;
         }
-        writer
-            .write_metadata(&mcap::records::Metadata {
-                name: SUMMARY_METADATA.to_owned(),
-                metadata: summary(n),
-            })
-            .map_err(|e| self.mcap_err(e))?;
-        writer.finish().map_err(|e| self.mcap_err(e))?;
+        finish(writer, summary(n)).map_err(|e| self.mcap_err(e))?;
         Ok(n)
     }
 
@@ -214,5 +243,28 @@ impl Recording {
             .filter(|m| m.channel.topic == topic)
             .filter_map(|m| serde_json::from_slice(&m.data).ok())
             .collect())
+    }
+}
+
+/// Writes the summary metadata and the index.
+fn finish(
+    mut writer: mcap::Writer<std::io::BufWriter<std::fs::File>>,
+    summary: BTreeMap<String, String>,
+) -> mcap::McapResult<()> {
+    writer.write_metadata(&mcap::records::Metadata {
+        name: SUMMARY_METADATA.to_owned(),
+        metadata: summary,
+    })?;
+    writer.finish()?;
+    Ok(())
+}
+
+/// Whether `out` names the file at `path` (through another spelling or a link): writing it
+/// would truncate what is being read.
+fn same_file(path: &Path, out: &Path) -> bool {
+    use std::os::unix::fs::MetadataExt;
+    match (std::fs::metadata(path), std::fs::metadata(out)) {
+        (Ok(a), Ok(b)) => a.dev() == b.dev() && a.ino() == b.ino(),
+        _ => false,
     }
 }

@@ -220,8 +220,14 @@ fn episode(action: EpisodeAction) -> anyhow::Result<()> {
 }
 
 fn recover(file: &Path, out: &Path) -> anyhow::Result<()> {
-    let n = Recording::open(file)?.recover(out)?;
-    println!("recovered {n} messages into {}", out.display());
+    let stats = Recording::open(file)?.recover(out)?;
+    println!(
+        "recovered {} messages into {}; skipped {} corrupt region(s), {} bytes",
+        stats.messages,
+        out.display(),
+        stats.corrupt_regions,
+        stats.skipped_bytes
+    );
     Ok(())
 }
 
