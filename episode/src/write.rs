@@ -237,6 +237,16 @@ impl EpisodeWriter {
         Ok(())
     }
 
+    /// Closes the open chunk and writes everything out to the OS, so that a process killed after
+    /// this loses nothing written before it.
+    pub fn flush(&mut self) -> Result<(), RecordError> {
+        self.writer.flush().map_err(|source| RecordError::Write {
+            path: self.path.clone(),
+            dir: dir_of(&self.path),
+            source,
+        })
+    }
+
     /// Writes an image channel; `stamp_ns` is its capture (or observation) time.
     pub fn write_image(
         &mut self,

@@ -98,8 +98,11 @@ pub struct Recorder {
     pub frame_every: u32,
     /// Chunk compression of the MCAP file.
     pub compression: Compression,
-    /// Uncompressed size of an MCAP chunk, KiB: a crash loses at most the chunk being written.
+    /// Uncompressed size of an MCAP chunk, KiB.
     pub chunk_kib: u32,
+    /// The open chunk is closed and handed to the OS at least this often, ms: what a killed
+    /// recorder can lose, whatever the chunk size.
+    pub flush_ms: f64,
     /// Start a new episode file after this long, s (0: one episode per recorder run).
     pub episode_s: f64,
 }
@@ -131,6 +134,7 @@ impl Section for Recorder {
             frame_every: r.uint("frame_every", 3, 1..=1000) as u32,
             compression: r.choice("compression", Compression::Lz4),
             chunk_kib: r.uint("chunk_kib", 4096, 16..=1 << 20) as u32,
+            flush_ms: r.float("flush_ms", 500.0, 10.0..=60_000.0),
             episode_s: r.float("episode_s", 0.0, 0.0..=86_400.0),
         }
     }

@@ -134,6 +134,13 @@ impl<'c> Recorder<'c> {
         }
     }
 
+    /// Hands the open chunk to the OS ([`EpisodeWriter::flush`]): bounds a crash's loss in time.
+    fn flush(&mut self) {
+        if self.writer.is_some() {
+            self.write(EpisodeWriter::flush);
+        }
+    }
+
     fn frame(&mut self, channel: Channel, frame: &flowrt_runtime::bus::ReceivedSlice<FrameHeader>) {
         let h = *frame.header();
         let every = u64::from(self.cfg.recorder.frame_every);
@@ -264,8 +271,14 @@ pub fn run(process: &mut Process) -> Result<Report, StartError> {
     rec.start_episode()?;
     process.ready("");
     let mut last_status = Instant::now();
+    let flush_every = Duration::from_secs_f64(cfg.recorder.flush_ms * 1e-3);
+    let mut last_flush = Instant::now();
     while !process.stop_requested() {
         drain(&mut rec, &ports);
+        if last_flush.elapsed() >= flush_every {
+            last_flush = Instant::now();
+            rec.flush();
+        }
         if cfg.recorder.episode_s > 0.0
             && rec.episode_started.elapsed().as_secs_f64() >= cfg.recorder.episode_s
         {

@@ -28,10 +28,16 @@ fn setup(test: &str, extra: &str) -> Setup {
     let namespace = unique_namespace(test);
     let config = dir.path().join("flowrt.toml");
     let rec_dir = dir.path().join("rec");
+    // Small chunks, so that a few seconds of data span several, unless the test sets its own.
+    let chunk = if extra.contains("chunk_kib") {
+        ""
+    } else {
+        "chunk_kib = 64\n"
+    };
     std::fs::write(
         &config,
         format!(
-            "[bus]\nnamespace = \"{namespace}\"\n[recorder]\ndirectory = \"{}\"\nframe_every = 1\nchunk_kib = 64\n{extra}",
+            "[bus]\nnamespace = \"{namespace}\"\n[recorder]\ndirectory = \"{}\"\nframe_every = 1\n{chunk}{extra}",
             rec_dir.display()
         ),
     )
@@ -316,6 +322,45 @@ fn every_topic_is_recorded_with_well_known_schemas_and_read_back() {
             && text.contains("late 1")
             && text.contains("rejected NonFinite: 1"),
         "{text}"
+    );
+}
+
+/// At the default 4 MiB chunk a run of robot states fills no chunk for minutes; the recorder
+/// closes the open one every `recorder.flush_ms` (500 ms) anyway, so a SIGKILL loses at most that.
+#[test]
+fn a_killed_recorder_loses_at_most_flush_ms_at_the_default_chunk_size() {
+    let s = setup("rec_flush", "chunk_kib = 4096\n");
+    let mut child = start(&s, None);
+    let p = Producer::new(&s.namespace, (W * H * 3) as usize);
+    std::thread::sleep(Duration::from_millis(100));
+    let (begin, mut sent) = (Instant::now(), Vec::new());
+    while begin.elapsed() < Duration::from_secs(2) {
+        p.executing(1, sent.len() as u32);
+        sent.push(flowrt_runtime::time::now_ns());
+        pause();
+    }
+    let kill_ns = flowrt_runtime::time::now_ns();
+    child.0.kill().unwrap();
+    child.0.wait().unwrap();
+
+    let bytes = std::fs::read(&episodes(s.dir.path())[0]).unwrap();
+    let readable =
+        mcap::MessageStream::new_with_options(&bytes, mcap::read::Options::IgnoreEndMagic.into())
+            .unwrap()
+            .map_while(Result::ok)
+            .filter(|m| m.channel.topic == "/robot/state")
+            .count();
+    // Everything older than one flush period (plus a poll and a loaded machine's slack) is there.
+    let bound_ns = 500_000_000 + 300_000_000;
+    let due = sent.iter().filter(|&&t| t + bound_ns < kill_ns).count();
+    println!(
+        "{} states sent, {readable} readable after the kill, {due} due",
+        sent.len()
+    );
+    assert!(
+        readable >= due,
+        "{readable} of {} states readable; {due} were sent over 800 ms before the kill",
+        sent.len()
     );
 }
 
