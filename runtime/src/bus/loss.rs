@@ -1,7 +1,9 @@
 //! Counting samples a subscriber lost, from gaps in each publisher's sequence numbers.
 //!
-//! A gap before the first sample received from a publisher is not counted: the subscriber cannot
-//! tell samples sent before it connected from samples it lost.
+//! A gap before the first sample received from a publisher is counted apart
+//! ([`LossCounter::missed_before_join`]): samples sent before the subscriber connected (and out
+//! of the topic's history) are not lost by it, but a restarted recorder must still say that its
+//! predecessor's gap is missing from the recording.
 
 use iceoryx2::identifiers::UniquePublisherId;
 
@@ -13,6 +15,7 @@ const TRACKED: usize = 8;
 pub struct LossCounter {
     last: [Option<(UniquePublisherId, u64)>; TRACKED],
     lost: u64,
+    before_join: u64,
     next_slot: usize,
 }
 
@@ -30,7 +33,9 @@ impl LossCounter {
                 seq.saturating_sub(prev + 1)
             }
             None => {
-                // A publisher seen for the first time: what it sent before we joined is not lost.
+                // A publisher seen for the first time: what it sent before we joined (its
+                // sequence numbers start at 1) is not lost by us, only missed.
+                self.before_join += seq.saturating_sub(1);
                 self.last[self.next_slot] = Some((publisher, seq));
                 self.next_slot = (self.next_slot + 1) % TRACKED;
                 0
@@ -43,5 +48,10 @@ impl LossCounter {
     /// Samples lost so far.
     pub fn lost(&self) -> u64 {
         self.lost
+    }
+
+    /// Samples the publishers had sent before this subscriber received their first one.
+    pub fn missed_before_join(&self) -> u64 {
+        self.before_join
     }
 }

@@ -248,4 +248,10 @@ impl<T: Message> Subscriber<T> {
     pub fn lost(&self) -> u64 {
         self.loss.borrow().lost()
     }
+
+    /// Samples sent before this subscriber received each publisher's first one (none of them
+    /// reached it, not even through the history).
+    pub fn missed_before_join(&self) -> u64 {
+        self.loss.borrow().missed_before_join()
+    }
 }

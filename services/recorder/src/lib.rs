@@ -65,6 +65,21 @@ impl Subscriptions {
         })
     }
 
+    /// Samples per channel published before the recorder received their publisher's first one:
+    /// a restarted recorder's gap.
+    fn missed_before_start(&self) -> [(Channel, u64); 8] {
+        [
+            (Channel::FramesAgent, self.agent.missed_before_join()),
+            (Channel::FramesHand, self.hand.missed_before_join()),
+            (Channel::WorldMasks, self.masks.missed_before_join()),
+            (Channel::Flow, self.flow.missed_before_join()),
+            (Channel::Actions, self.actions.missed_before_join()),
+            (Channel::RobotState, self.state.missed_before_join()),
+            (Channel::ServoEvents, self.events.missed_before_join()),
+            (Channel::InferRequest, self.requests.missed_before_join()),
+        ]
+    }
+
     /// Samples lost on the bus per channel (the recorder fell behind a publisher).
     fn lost(&self) -> [(Channel, u64); 8] {
         [
@@ -204,6 +219,12 @@ impl<'c> Recorder<'c> {
         for (channel, lost) in ports.lost() {
             s.insert(format!("lost{}", channel.topic()), lost.to_string());
         }
+        for (channel, missed) in ports.missed_before_start() {
+            s.insert(
+                format!("missed_before_start{}", channel.topic()),
+                missed.to_string(),
+            );
+        }
         s
     }
 
@@ -295,8 +316,9 @@ pub fn run(process: &mut Process) -> Result<Report, StartError> {
                 .failure
                 .as_deref()
                 .map_or("recording".to_owned(), |f| format!("STOPPED ({f})"));
+            let missed: u64 = ports.missed_before_start().iter().map(|(_, n)| n).sum();
             process.health().status(&format!(
-                "{state} frames={} lost={lost} unwritten={}",
+                "{state} frames={} lost={lost} missed_before_start={missed} unwritten={}",
                 rec.frames_seen, rec.unwritten
             ));
             process.health().watchdog();

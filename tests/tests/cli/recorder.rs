@@ -325,6 +325,46 @@ fn every_topic_is_recorded_with_well_known_schemas_and_read_back() {
     );
 }
 
+/// A recorder started (or restarted) while a publisher runs says what it missed: every state
+/// is either in the episode, lost on the bus, or counted as published before it started.
+#[test]
+fn samples_published_before_a_recorder_started_are_counted_not_hidden() {
+    let s = setup("rec_missed", "");
+    let p = Producer::new(&s.namespace, (W * H * 3) as usize);
+    for k in 0..1000 {
+        p.executing(1, k);
+    }
+    let child = start(&s, None);
+    std::thread::sleep(Duration::from_millis(100));
+    for k in 0..50 {
+        p.executing(2, k);
+        pause();
+    }
+    std::thread::sleep(Duration::from_millis(100));
+    stop(child);
+    let info = command("flowrt")
+        .args(["episode", "info"])
+        .arg(&episodes(s.dir.path())[0])
+        .output()
+        .unwrap();
+    let text = String::from_utf8_lossy(&info.stdout);
+    let value = |key: &str| -> u64 {
+        text.lines()
+            .find_map(|l| l.trim().strip_prefix(key)?.strip_prefix(": "))
+            .unwrap_or_else(|| panic!("no {key} in:\n{text}"))
+            .parse()
+            .unwrap()
+    };
+    let recorded = value("messages/robot/state");
+    let missed = value("missed_before_start/robot/state");
+    let lost = value("lost/robot/state");
+    assert!(
+        missed > 0,
+        "the states sent before the start went uncounted:\n{text}"
+    );
+    assert_eq!(recorded + missed + lost, 1050, "{text}");
+}
+
 /// At the default 4 MiB chunk a run of robot states fills no chunk for minutes; the recorder
 /// closes the open one every `recorder.flush_ms` (500 ms) anyway, so a SIGKILL loses at most that.
 #[test]
