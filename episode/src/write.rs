@@ -31,7 +31,7 @@ pub enum RecordError {
     },
     /// Writing failed (a full disk, typically).
     #[error(
-        "cannot write {path}: {}; is the disk full? free space in {dir} (df -h {dir}) or point recorder.directory at a larger disk, then restart flowrt-recorder",
+        "cannot write {path}: {}; is the disk full? free space in {dir} (df -h {dir}) or point recorder.directory at a larger disk (and restart flowrt-recorder); meanwhile it tries a new file with backoff",
         os_error(.source)
     )]
     Write {

@@ -17,6 +17,10 @@ use rt_config::Config;
 
 use flowrt_episode::{Channel, EpisodeWriter, RawImage, RecordError, json};
 
+/// After a write error, the first wait before a new episode file is tried, and the longest.
+const RETRY_FIRST: Duration = Duration::from_secs(1);
+const RETRY_MAX: Duration = Duration::from_secs(30);
+
 /// How long the loop sleeps between drains: well inside the shortest topic queue
 /// (robot/state: 64 samples at 500 Hz = 128 ms).
 const POLL: Duration = Duration::from_millis(5);
@@ -105,7 +109,10 @@ struct Recorder<'c> {
     skipped_frames: u64,
     /// Messages received while no episode could be written (after a write error).
     unwritten: u64,
+    /// The newest write error.
     failure: Option<String>,
+    /// After a write error: when to try a new episode file, and the wait after that one.
+    retry: Option<(Instant, Duration)>,
     finished: Vec<PathBuf>,
 }
 
@@ -134,18 +141,53 @@ impl<'c> Recorder<'c> {
         Ok(())
     }
 
-    /// Runs `write` on the current episode; a failure stops recording (reported once) but not
-    /// the loop, so the pipeline keeps running.
+    /// Runs `write` on the current episode; a failure stops recording (reported once, then a new
+    /// file tried with backoff) but not the loop, so the pipeline keeps running.
     fn write(&mut self, write: impl FnOnce(&mut EpisodeWriter) -> Result<(), RecordError>) {
         let Some(writer) = self.writer.as_mut() else {
             self.unwritten += 1;
             return;
         };
         if let Err(e) = write(writer) {
-            tracing::error!("{e}; recording stopped, the rest of flowrt keeps running");
+            tracing::error!(
+                "{e}; recording stopped, the rest of flowrt keeps running; a new episode file is tried in {} s",
+                RETRY_FIRST.as_secs()
+            );
             self.failure = Some(e.to_string());
             self.writer = None;
             self.unwritten += 1;
+            self.retry = Some((Instant::now() + RETRY_FIRST, RETRY_FIRST));
+        }
+    }
+
+    /// After a write error, tries a new episode file when its backoff is due (a full disk may
+    /// have been cleared); says how much went unwritten meanwhile.
+    fn retry(&mut self) {
+        let Some((at, wait)) = self.retry else {
+            return;
+        };
+        if Instant::now() < at {
+            return;
+        }
+        match self.start_episode() {
+            Ok(()) => {
+                self.retry = None;
+                let path = self.writer.as_ref().map(|w| w.path().display().to_string());
+                tracing::warn!(
+                    "recording resumed into {}; {} messages went unwritten while it was stopped",
+                    path.unwrap_or_default(),
+                    self.unwritten
+                );
+            }
+            Err(e) => {
+                let next = (wait * 2).min(RETRY_MAX);
+                tracing::debug!("{e}");
+                tracing::warn!(
+                    "recording still stopped: a new episode file failed too; next try in {} s",
+                    next.as_secs()
+                );
+                self.retry = Some((Instant::now() + next, next));
+            }
         }
     }
 
@@ -204,6 +246,7 @@ impl<'c> Recorder<'c> {
             self.cfg.recorder.frame_every.to_string(),
         );
         s.insert("skipped_frames".to_owned(), self.skipped_frames.to_string());
+        s.insert("unwritten".to_owned(), self.unwritten.to_string());
         if let Some(writer) = &self.writer {
             s.insert(
                 "episode".to_owned(),
@@ -287,6 +330,7 @@ pub fn run(process: &mut Process) -> Result<Report, StartError> {
         skipped_frames: 0,
         unwritten: 0,
         failure: None,
+        retry: None,
         finished: Vec::new(),
     };
     rec.start_episode()?;
@@ -296,6 +340,7 @@ pub fn run(process: &mut Process) -> Result<Report, StartError> {
     let mut last_flush = Instant::now();
     while !process.stop_requested() {
         drain(&mut rec, &ports);
+        rec.retry();
         if last_flush.elapsed() >= flush_every {
             last_flush = Instant::now();
             rec.flush();
@@ -307,15 +352,16 @@ pub fn run(process: &mut Process) -> Result<Report, StartError> {
             if let Err(e) = rec.start_episode() {
                 tracing::error!("{e}");
                 rec.failure = Some(e.to_string());
+                rec.retry = Some((Instant::now() + RETRY_FIRST, RETRY_FIRST));
             }
         }
         if last_status.elapsed() >= Duration::from_secs(1) {
             last_status = Instant::now();
             let lost: u64 = ports.lost().iter().map(|(_, n)| n).sum();
-            let state = rec
-                .failure
-                .as_deref()
-                .map_or("recording".to_owned(), |f| format!("STOPPED ({f})"));
+            let state = match (&rec.writer, &rec.failure) {
+                (None, Some(f)) => format!("STOPPED ({f})"),
+                _ => "recording".to_owned(),
+            };
             let missed: u64 = ports.missed_before_start().iter().map(|(_, n)| n).sum();
             process.health().status(&format!(
                 "{state} frames={} lost={lost} missed_before_start={missed} unwritten={}",

@@ -522,3 +522,31 @@ fn a_write_failure_is_reported_and_the_recorder_keeps_running() {
         "{err}"
     );
 }
+
+/// After a write error the recorder tries a new episode file with backoff (1 s, doubling): the
+/// file-size limit is per file, so the new one takes data again, and the log says what went
+/// unwritten meanwhile.
+#[test]
+fn after_a_write_error_recording_resumes_in_a_new_file_and_reports_the_gap() {
+    let s = setup("rec_retry", "compression = \"none\"\n");
+    let child = start(&s, Some(256 * 1024));
+    let (w, h) = (160, 120);
+    let p = Producer::new(&s.namespace, (w * h * 3) as usize);
+    std::thread::sleep(Duration::from_millis(100));
+    let started = Instant::now();
+    let mut i = 0u32;
+    while started.elapsed() < Duration::from_millis(2500) {
+        p.frame(false, w, h, (i * 37 % 251) as u8);
+        i += 1;
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    let err = stop(child);
+    assert!(err.contains("recording stopped"), "{err}");
+    let resumed = err
+        .lines()
+        .find(|l| l.contains("recording resumed into"))
+        .unwrap_or_else(|| panic!("no resume after the write error:\n{err}"));
+    assert!(resumed.contains("messages went unwritten"), "{resumed}");
+    let files = episodes(s.dir.path());
+    assert!(files.len() >= 2, "no new episode file: {files:?}");
+}
