@@ -170,7 +170,11 @@ fn config(action: ConfigAction) -> ExitCode {
     match action {
         ConfigAction::Check { files } => {
             for file in &files {
-                match Config::from_file(file) {
+                let config = Config::from_file(file);
+                for warning in config.iter().flat_map(Config::warnings) {
+                    eprintln!("{}: warning: {warning}", file.display());
+                }
+                match config {
                     Ok(_) if files.len() == 1 => println!("ok"),
                     Ok(_) => println!("{}: ok", file.display()),
                     Err(e) => {

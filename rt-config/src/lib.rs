@@ -127,6 +127,12 @@ impl Config {
         }
     }
 
+    /// What is valid but risky here (see `validate::warnings`): printed by `flowrt config
+    /// check`, logged by the servo at start.
+    pub fn warnings(&self) -> Vec<String> {
+        validate::warnings(self)
+    }
+
     /// Reads, parses and validates the file at `path`.
     pub fn from_file(path: impl AsRef<Path>) -> Result<Self, ConfigErrors> {
         let path = path.as_ref();

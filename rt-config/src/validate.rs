@@ -167,3 +167,15 @@ pub fn check(cfg: &Config, problems: &mut Vec<Problem>) {
         push(problems, "cameras.hand.fps", hand_fps, msg);
     }
 }
+
+/// What is valid but risky on the robot it names, one sentence each with the fix; `flowrt config
+/// check` prints these and the servo logs them as warnings at start.
+pub fn warnings(cfg: &Config) -> Vec<String> {
+    let mut out = Vec::new();
+    if cfg.robot.kind == RobotKind::Ur && !cfg.rt.servo.required {
+        out.push(
+            "[rt.servo] required = false with a real robot (robot.kind = \"ur\"): the servo runs even without SCHED_FIFO and locked memory, and under load its 500 Hz thread misses periods and the robot's watchdog stops the arm; set [rt.servo] required = true on the control PC".to_owned(),
+        );
+    }
+    out
+}

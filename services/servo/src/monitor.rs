@@ -27,6 +27,9 @@ const UPLOAD_EVERY: Duration = Duration::from_secs(2);
 pub fn run(process: &mut Process) -> Result<Summary, ServoError> {
     let cfg = process.config().clone();
     let cfg = &cfg;
+    for warning in cfg.warnings() {
+        tracing::warn!("{warning}");
+    }
     let stop = process.stop().flag();
     let ep = Endpoints::from_config(&cfg.robot)?;
     let (producer, mut consumer) = RingBuffer::<Record>::new(RING_CAPACITY);

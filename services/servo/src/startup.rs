@@ -50,13 +50,16 @@ impl Endpoints {
     }
 }
 
-/// The RTDE client settings of the servo: the link counts as silent once the robot program's
-/// watchdog would have stopped the arm (`servo.watchdog_ms`); one attempt per reconnect call, so
-/// the loop runs its own backoff and can stop between attempts.
+/// The RTDE client settings of the servo: the stream runs at `servo.rate_hz` (not the
+/// controller's maximum, which an e-Series would pick for a 125 Hz servo), and the link counts
+/// as silent once the robot program's watchdog would have stopped the arm (`servo.watchdog_ms`,
+/// whatever the rate); one attempt per reconnect call, so the loop runs its own backoff and can
+/// stop between attempts.
 pub fn client_config(rtde: SocketAddr, servo: &rt_config::Servo) -> ClientConfig {
     let mut c = ClientConfig::new(rtde);
-    let period_ms = 1e3 / f64::from(servo.rate_hz.max(1));
-    c.silent_periods = (servo.watchdog_ms / period_ms).ceil().max(1.0) as u32;
+    let rate_hz = f64::from(servo.rate_hz.max(1));
+    c.frequency_hz = Some(rate_hz);
+    c.silent_periods = (servo.watchdog_ms * 1e-3 * rate_hz).ceil().max(1.0) as u32;
     c.connect_timeout = IO_TIMEOUT;
     c.reply_timeout = IO_TIMEOUT;
     c.reconnect_attempts = 1;
@@ -123,5 +126,35 @@ pub fn wait_until(
             });
         }
         std::thread::sleep(Duration::from_millis(2));
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_silent_link_threshold_is_the_watchdog_at_every_rate() {
+        let addr: SocketAddr = "127.0.0.1:30004".parse().unwrap();
+        for (rate_hz, watchdog_ms) in [(500, 50.0), (125, 50.0), (125, 20.0), (500, 7.0)] {
+            let servo = rt_config::Config::from_toml_str(
+                &format!("[servo]\nrate_hz = {rate_hz}\nwatchdog_ms = {watchdog_ms}\n"),
+                "t.toml",
+            )
+            .unwrap()
+            .servo;
+            let c = client_config(addr, &servo);
+            assert_eq!(
+                c.frequency_hz,
+                Some(f64::from(rate_hz)),
+                "streams at the servo rate"
+            );
+            let silent_ms = f64::from(c.silent_periods) * 1e3 / f64::from(rate_hz);
+            let period_ms = 1e3 / f64::from(rate_hz);
+            assert!(
+                silent_ms >= watchdog_ms && silent_ms < watchdog_ms + period_ms,
+                "{rate_hz} Hz, watchdog {watchdog_ms} ms: silent after {silent_ms} ms"
+            );
+        }
     }
 }

@@ -77,3 +77,22 @@ fn up_refuses_a_bad_config_and_starts_nothing() {
     assert!(!out.status.success());
     assert!(String::from_utf8_lossy(&out.stderr).contains("cadence.h_a"));
 }
+
+#[test]
+fn a_real_robot_with_an_optional_real_time_servo_checks_ok_with_a_loud_warning() {
+    let (ok, out, err) =
+        check("[robot]\nkind = \"ur\"\nhost = \"192.0.2.1\"\n[rt.servo]\nrequired = false\n");
+    assert!(ok, "{err}");
+    assert_eq!(out.trim(), "ok");
+    assert!(
+        err.contains("warning: [rt.servo] required = false with a real robot")
+            && err.contains("set [rt.servo] required = true"),
+        "{err}"
+    );
+    // The simulator with the laptop setting, and a real robot with it required, are quiet.
+    let (ok, _, err) = check("[rt.servo]\nrequired = false\n");
+    assert!(ok && err.is_empty(), "{err}");
+    let (ok, _, err) =
+        check("[robot]\nkind = \"ur\"\nhost = \"192.0.2.1\"\n[rt.servo]\nrequired = true\n");
+    assert!(ok && err.is_empty(), "{err}");
+}
