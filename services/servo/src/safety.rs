@@ -63,6 +63,10 @@ pub struct Envelope {
     pub following_error_m: f64,
     /// Largest angle between commanded and measured TCP orientation `[rad]`.
     pub following_error_rad: f64,
+    /// Per-axis deceleration and jerk of a controlled stop (Ruckig's share of the norm limits)
+    /// `[m/s²]`, `[m/s³]`.
+    pub stop_acc_m_s2: f64,
+    pub stop_jerk_m_s3: f64,
 }
 
 impl Envelope {
@@ -73,16 +77,33 @@ impl Envelope {
             workspace_max_m: DVec3::from_array(s.workspace_max_m),
             following_error_m: s.following_error_m,
             following_error_rad: s.following_error_rad,
+            stop_acc_m_s2: s.max_lin_acc_m_s2 / 3f64.sqrt(),
+            stop_jerk_m_s3: s.max_lin_jerk_m_s3 / 3f64.sqrt(),
         }
     }
 
-    /// The offending coordinate when `p` lies outside the box (or is not finite) `[m]`.
-    pub fn outside_workspace(&self, p: DVec3) -> Option<f64> {
-        (0..3).map(|i| p[i]).find(|&x| !x.is_finite()).or_else(|| {
-            (0..3)
-                .find(|&i| p[i] < self.workspace_min_m[i] || p[i] > self.workspace_max_m[i])
-                .map(|i| p[i])
+    /// The offending coordinate when `p`, or where a controlled stop from velocity `v` would end,
+    /// lies outside the box (or is not finite) `[m]`: a stop begun at the edge must not carry
+    /// the arm out.
+    pub fn outside_workspace(&self, p: DVec3, v: DVec3) -> Option<f64> {
+        if let Some(x) = p.to_array().into_iter().find(|x| !x.is_finite()) {
+            return Some(x);
+        }
+        let end = p + self.stopping_distance(v);
+        let inside =
+            |i: usize, x: f64| (self.workspace_min_m[i]..=self.workspace_max_m[i]).contains(&x);
+        (0..3).find_map(|i| match (inside(i, p[i]), inside(i, end[i])) {
+            (false, _) => Some(p[i]),
+            (true, false) => Some(end[i]),
+            (true, true) => None,
         })
+    }
+
+    /// How far a jerk-limited stop from `v` travels per axis (an upper bound: v²/2a for the
+    /// deceleration, plus v·a/2j while it ramps up) `[m]`.
+    pub fn stopping_distance(&self, v: DVec3) -> DVec3 {
+        let (a, j) = (self.stop_acc_m_s2, self.stop_jerk_m_s3);
+        v * (v.abs() / (2.0 * a) + a / (2.0 * j))
     }
 
     /// The distance `[m]` or angle `[rad]` by which `measured` is farther from `commanded` than
@@ -145,10 +166,14 @@ mod tests {
     #[test]
     fn the_envelope_names_the_offending_value() {
         let e = Envelope::from_config(&rt_config::Config::embedded().servo);
-        assert_eq!(e.outside_workspace(DVec3::new(0.0, -0.5, 0.3)), None);
-        assert_eq!(e.outside_workspace(DVec3::new(0.0, -0.5, 0.7)), Some(0.7));
+        let rest = DVec3::ZERO;
+        assert_eq!(e.outside_workspace(DVec3::new(0.0, -0.5, 0.3), rest), None);
+        assert_eq!(
+            e.outside_workspace(DVec3::new(0.0, -0.5, 0.7), rest),
+            Some(0.7)
+        );
         assert!(
-            e.outside_workspace(DVec3::new(f64::NAN, -0.5, 0.3))
+            e.outside_workspace(DVec3::new(f64::NAN, -0.5, 0.3), rest)
                 .unwrap()
                 .is_nan()
         );
@@ -158,5 +183,25 @@ mod tests {
         assert_eq!(e.following_error(&a, &b), None);
         b.position_m.x += 0.1;
         assert!((e.following_error(&a, &b).unwrap() - 0.11).abs() < 1e-12);
+    }
+
+    #[test]
+    fn a_stop_begun_inside_must_end_inside() {
+        let e = Envelope::from_config(&rt_config::Config::embedded().servo);
+        // 5 mm inside the top (z <= 0.6), rising at the 0.25 m/s limit: a stop takes ~19 mm.
+        let p = DVec3::new(0.0, -0.5, 0.595);
+        let up = DVec3::new(0.0, 0.0, 0.25);
+        let stop = e.stopping_distance(up).z;
+        assert!((0.015..0.03).contains(&stop), "stopping distance {stop} m");
+        let end = e
+            .outside_workspace(p, up)
+            .expect("the stop would end outside");
+        assert!((end - (0.595 + stop)).abs() < 1e-12, "{end}");
+        // The same place moving down, sideways within the box, or at rest: fine.
+        assert_eq!(e.outside_workspace(p, -up), None);
+        assert_eq!(e.outside_workspace(p, DVec3::new(0.1, 0.0, 0.0)), None);
+        assert_eq!(e.outside_workspace(p, DVec3::ZERO), None);
+        // Slow moves toward the edge lose under a millimetre of the box.
+        assert!(e.stopping_distance(DVec3::new(0.02, 0.0, 0.0)).x < 1e-3);
     }
 }

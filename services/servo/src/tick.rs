@@ -312,7 +312,11 @@ impl ServoTick {
             _ => self.interp.stop(),
         }
         let step = self.interp.update();
-        if tracking && let Some(value) = self.envelope.outside_workspace(step.pose.position_m) {
+        if tracking
+            && let Some(value) = self
+                .envelope
+                .outside_workspace(step.pose.position_m, step.twist.linear_m_s)
+        {
             self.enter_fault(Reason::OutsideWorkspace, now_ns);
             self.out.events[self.out.n_events - 1].value = value;
             self.hold_faulted(Some(state.tcp_pose));
