@@ -27,7 +27,7 @@
 use crate::rtde::Value;
 use std::io::{self, Read, Write};
 use std::net::{SocketAddr, TcpStream};
-use std::time::Duration;
+use std::time::{Duration, Instant};
 
 /// The program text flowrt uploads; flowrt-ursim recognises exactly this text.
 pub const SCRIPT: &str = include_str!("flowrt_servo.script");
@@ -220,13 +220,34 @@ pub fn upload(addr: SocketAddr, timeout: Duration) -> Result<(), UploadError> {
     stream.set_write_timeout(Some(timeout)).map_err(send)?;
     stream.write_all(SCRIPT.as_bytes()).map_err(send)?;
     stream.flush().map_err(send)?;
-    // Half-close and drain, so the controller sees the whole program before the socket goes.
+    // Half-close, so the controller sees the whole program, and drain what it streams for a
+    // moment: closing with unread bytes resets the connection, maybe before the controller took
+    // the program. The secondary interface streams state (10 Hz) and never closes by itself, so
+    // the drain is bounded in time, not by EOF.
     stream.shutdown(std::net::Shutdown::Write).map_err(send)?;
-    stream.set_read_timeout(Some(timeout)).map_err(send)?;
-    let mut sink = [0u8; 256];
-    while matches!(stream.read(&mut sink), Ok(n) if n > 0) {}
+    stream
+        .set_read_timeout(Some(Duration::from_millis(20)))
+        .map_err(send)?;
+    let until = Instant::now() + UPLOAD_DRAIN.min(timeout);
+    let mut sink = [0u8; 4096];
+    while Instant::now() < until {
+        match stream.read(&mut sink) {
+            Ok(0) => break,
+            Ok(_) => {}
+            Err(e)
+                if matches!(
+                    e.kind(),
+                    io::ErrorKind::WouldBlock | io::ErrorKind::TimedOut
+                ) => {}
+            Err(e) if e.kind() == io::ErrorKind::Interrupted => {}
+            Err(_) => break,
+        }
+    }
     Ok(())
 }
+
+/// How long [`upload`] keeps reading the script port after sending the program.
+const UPLOAD_DRAIN: Duration = Duration::from_millis(200);
 
 #[cfg(test)]
 mod tests {

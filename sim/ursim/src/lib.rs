@@ -16,6 +16,7 @@ pub mod program;
 pub mod registers;
 pub mod rtde_server;
 pub mod script_server;
+pub mod secondary;
 pub mod session;
 pub mod sim;
 pub mod state;

@@ -557,11 +557,12 @@ fn other_programs_are_rejected_with_a_text_message() {
     s.write_all(b"def other():\n  movej([0, 0, 0, 0, 0, 0])\nend\n")
         .expect("sending");
     s.shutdown(std::net::Shutdown::Write).expect("half-close");
-    let mut answer = String::new();
-    s.set_read_timeout(Some(TIMEOUT))
-        .expect("setting a timeout");
-    s.read_to_string(&mut answer)
-        .expect("the script port answers");
+    // The refusal comes as a text message (robot message type 0) in the port's package stream.
+    let answer = secondary_packages(&mut s, Duration::from_secs(2))
+        .into_iter()
+        .find(|(kind, body)| *kind == 20 && body.get(9) == Some(&0))
+        .map(|(_, body)| String::from_utf8_lossy(&body[10..]).into_owned())
+        .expect("a text message on the script port");
     assert!(answer.starts_with("program rejected"), "{answer}");
     poll_until(
         &mut client,
@@ -570,6 +571,56 @@ fn other_programs_are_rejected_with_a_text_message() {
         |c| c.counters().text_messages > 0,
     );
     assert_eq!(client.sample().runtime_state, 1);
+}
+
+/// The packages (type, body) the secondary interface sends on `s` within `d`.
+fn secondary_packages(s: &mut TcpStream, d: Duration) -> Vec<(u8, Vec<u8>)> {
+    s.set_read_timeout(Some(Duration::from_millis(50)))
+        .expect("setting a timeout");
+    let (end, mut bytes, mut buf) = (Instant::now() + d, Vec::new(), [0u8; 4096]);
+    while Instant::now() < end {
+        match s.read(&mut buf) {
+            Ok(0) => break,
+            Ok(n) => bytes.extend_from_slice(&buf[..n]),
+            Err(_) => {}
+        }
+    }
+    let mut packages = Vec::new();
+    let mut rest = &bytes[..];
+    while rest.len() >= 5 {
+        let len = u32::from_be_bytes(rest[..4].try_into().unwrap()) as usize;
+        assert!(
+            (5..=rest.len()).contains(&len) || len > rest.len(),
+            "bad length {len}"
+        );
+        if len > rest.len() {
+            break;
+        }
+        packages.push((rest[4], rest[5..len].to_vec()));
+        rest = &rest[len..];
+    }
+    packages
+}
+
+#[test]
+fn the_script_port_streams_state_as_the_controller_does_and_upload_returns() {
+    let _one = flowrt_tests::exclusive();
+    let sim = Ursim::start(&[]);
+    let mut s = TcpStream::connect(sim.script).expect("the script port accepts");
+    let packages = secondary_packages(&mut s, Duration::from_millis(550));
+    // The version message first, then robot state at 10 Hz, and the port stays open.
+    assert_eq!(packages[0].0, 20, "{:?}", packages[0]);
+    assert_eq!(packages[0].1[9], 3, "robot message type VERSION");
+    let states = packages.iter().filter(|p| p.0 == 16).count();
+    assert!(
+        (4..=7).contains(&states),
+        "{states} state packages in 550 ms"
+    );
+    drop(s);
+    // Against a port that never closes, the upload still returns, within its drain.
+    let started = Instant::now();
+    robot_program::upload(sim.script, TIMEOUT).expect("the upload");
+    assert!(started.elapsed() < TIMEOUT, "{:?}", started.elapsed());
 }
 
 /// Sends one package and reads the one reply.
