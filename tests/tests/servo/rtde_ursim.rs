@@ -589,10 +589,7 @@ fn secondary_packages(s: &mut TcpStream, d: Duration) -> Vec<(u8, Vec<u8>)> {
     let mut rest = &bytes[..];
     while rest.len() >= 5 {
         let len = u32::from_be_bytes(rest[..4].try_into().unwrap()) as usize;
-        assert!(
-            (5..=rest.len()).contains(&len) || len > rest.len(),
-            "bad length {len}"
-        );
+        assert!(len >= 5, "bad length {len}");
         if len > rest.len() {
             break;
         }
