@@ -254,6 +254,9 @@ class Reason(enum.IntEnum):
     RobotNotRunning = 15
     Shutdown = 16
     OutsideOrientation = 17
+    OutsideJointLimits = 18
+    NearSingularity = 19
+    Unreachable = 20
 
 
 #: Every wire enum, by its Rust name.

@@ -1,6 +1,7 @@
 //! `[servo]`: the 500 Hz loop, its motion limits and its safety envelope.
 
 use serde::Serialize;
+use std::f64::consts::TAU;
 
 use crate::reader::{Choice, Reader, Section};
 
@@ -66,6 +67,13 @@ pub struct Servo {
     /// How far every waypoint's tool z axis may tilt away from `tool_axis`, rad: the orientation
     /// half of the envelope (turning about the axis is free; the joint limits bound it).
     pub max_tilt_rad: f64,
+    /// Joint range every waypoint's inverse kinematics must stay in, rad (UR5/UR5e: +-2 pi; set
+    /// the controller's safety limits here).
+    pub joint_min_rad: [f64; 6],
+    pub joint_max_rad: [f64; 6],
+    /// Least distance of the elbow (joint 3) and the wrist (joint 5) from their singular angle
+    /// (0 or pi) at every waypoint, rad: near it a small TCP step asks for a huge joint speed.
+    pub singularity_margin_rad: f64,
     /// Largest allowed distance between commanded and actual TCP position, m.
     pub following_error_m: f64,
     /// Largest allowed angle between commanded and actual TCP orientation, rad.
@@ -108,6 +116,9 @@ impl Section for Servo {
             // 0.8 rad: pushing and grasping from above tilt the paper's tools far less; 16 actions
             // of servo.max_step_rad would otherwise turn the tool 3.2 rad within one chunk.
             max_tilt_rad: r.float("max_tilt_rad", 0.8, 0.0..=3.2),
+            joint_min_rad: r.floats("joint_min_rad", [-TAU; 6], -TAU..=TAU),
+            joint_max_rad: r.floats("joint_max_rad", [TAU; 6], -TAU..=TAU),
+            singularity_margin_rad: r.float("singularity_margin_rad", 0.1, 0.0..=1.0),
             following_error_m: r.float("following_error_m", 0.05, 1e-4..=1.0),
             following_error_rad: r.float("following_error_rad", 0.3, 1e-4..=3.2),
             watchdog_ms: r.float("watchdog_ms", 50.0, 4.0..=1000.0),

@@ -90,6 +90,12 @@ pub enum Reason {
     Shutdown = 16,
     /// A waypoint tilts the tool's z axis farther from `servo.tool_axis` than `servo.max_tilt_rad`.
     OutsideOrientation = 17,
+    /// A waypoint's inverse kinematics leaves `servo.joint_min_rad..=joint_max_rad`.
+    OutsideJointLimits = 18,
+    /// A waypoint puts the elbow or the wrist within `servo.singularity_margin_rad` of singular.
+    NearSingularity = 19,
+    /// The arm cannot reach a waypoint.
+    Unreachable = 20,
 }
 wire_enum!(
     Reason,
@@ -113,6 +119,9 @@ wire_enum!(
         RobotNotRunning,
         Shutdown,
         OutsideOrientation,
+        OutsideJointLimits,
+        NearSingularity,
+        Unreachable,
     ]
 );
 

@@ -1,10 +1,13 @@
 //! The settings the scheduler runs on, taken from `[cadence]`, `[servo]` and `[robot]`.
 
 use glam::DVec3;
-use rt_config::{ActionFrame, Config, Mode, Rotation};
+use rt_config::{ActionFrame, Config, Mode, Model, Rotation};
+
+use crate::kinematics::{Kinematics, UrModel};
+use crate::motion::TcpPose;
 
 /// Cadence, validation limits and action conventions, in the units the scheduler computes with.
-#[derive(Clone, Copy, Debug, PartialEq)]
+#[derive(Clone, Copy, Debug)]
 pub struct ScheduleConfig {
     /// Pipelined or sync.
     pub mode: Mode,
@@ -36,6 +39,13 @@ pub struct ScheduleConfig {
     pub tool_axis: DVec3,
     /// Largest tilt of a waypoint's tool z axis away from `tool_axis` `[rad]`.
     pub max_tilt_rad: f64,
+    /// The arm's kinematics with its TCP offset, for the joint-space checks.
+    pub kinematics: Kinematics,
+    /// Joint range `[rad]`.
+    pub joint_min_rad: [f64; 6],
+    pub joint_max_rad: [f64; 6],
+    /// Least |sin| of the elbow and wrist joints (the sine of the singularity margin).
+    pub min_singular_sin: f64,
     /// Smallest gripper target `[m]`.
     pub gripper_min_m: f64,
     /// Largest gripper target `[m]`.
@@ -65,6 +75,16 @@ impl ScheduleConfig {
             workspace_max_m: DVec3::from_array(s.workspace_max_m),
             tool_axis: DVec3::from_array(s.tool_axis).normalize_or(DVec3::NEG_Z),
             max_tilt_rad: s.max_tilt_rad,
+            kinematics: Kinematics::new(
+                match cfg.robot.model {
+                    Model::Ur5e => UrModel::Ur5e,
+                    Model::Ur5 => UrModel::Ur5,
+                },
+                TcpPose::from_ur(cfg.robot.tcp_offset),
+            ),
+            joint_min_rad: s.joint_min_rad,
+            joint_max_rad: s.joint_max_rad,
+            min_singular_sin: s.singularity_margin_rad.sin(),
             gripper_min_m: s.gripper_min_m,
             gripper_max_m: s.gripper_max_m,
             period_ns: s.period_ns(),

@@ -86,7 +86,8 @@ pub struct Rejection {
     /// The reason code of the `Rejected` event.
     pub reason: Reason,
     /// The offending value: length, period `[ns]`, action index, the request answered (chunk id
-    /// when free-running) for `OutOfOrder`, age `[s]`, tilt `[rad]`, step `[m]` or
+    /// when free-running) for `OutOfOrder`, age `[s]`, tilt `[rad]`, joint angle `[rad]`, |sin| of
+    /// the near-singular joint, action index for `Unreachable`, step `[m]` or
     /// `[rad]`, coordinate `[m]`, gripper width `[m]`.
     pub value: f64,
 }
@@ -97,12 +98,14 @@ fn reject(reason: Reason, value: f64) -> Rejection {
 
 /// Checks `chunk` whole and, when it passes, writes its waypoints into `plan`: the deltas composed
 /// in order from the pose the history holds at `t_obs`, action k due at `t_obs + (k + 1) * dt`.
-/// `order` says which chunks are newer than the accepted ones. Allocates nothing.
+/// `order` says which chunks are newer than the accepted ones; `q_now_rad` (the measured joints)
+/// seeds the inverse kinematics of the joint-space checks. Allocates nothing.
 pub fn plan_chunk(
     chunk: &ActionChunk,
     history: &StateHistory,
     now_ns: u64,
     order: &ChunkOrder,
+    q_now_rad: &[f64; 6],
     cfg: &ScheduleConfig,
     plan: &mut Plan,
 ) -> Result<(), Rejection> {
@@ -150,6 +153,7 @@ pub fn plan_chunk(
     }
 
     let mut pose = anchor;
+    let mut q = *q_now_rad;
     for (k, a) in actions.iter().enumerate() {
         let d_m = DVec3::new(a[0], a[1], a[2]);
         if d_m.length() > cfg.max_step_m {
@@ -173,6 +177,24 @@ pub fn plan_chunk(
         let tilt_rad = (pose.orientation * DVec3::Z).angle_between(cfg.tool_axis);
         if tilt_rad > cfg.max_tilt_rad {
             return Err(reject(Reason::OutsideOrientation, tilt_rad));
+        }
+        // Joint space, as the controller will servo it: each waypoint's joints nearest the last.
+        q = cfg
+            .kinematics
+            .inverse_nearest(&pose, &q)
+            .ok_or_else(|| reject(Reason::Unreachable, k as f64))?;
+        if let Some(j) =
+            (0..6).find(|&j| !(cfg.joint_min_rad[j]..=cfg.joint_max_rad[j]).contains(&q[j]))
+        {
+            return Err(reject(Reason::OutsideJointLimits, q[j]));
+        }
+        // Elbow (joint 3) stretched or folded, wrist (joint 5) aligned: |sin| near 0.
+        if let Some(s) = [q[2], q[4]]
+            .map(|a| a.sin().abs())
+            .into_iter()
+            .find(|s| *s < cfg.min_singular_sin)
+        {
+            return Err(reject(Reason::NearSingularity, s));
         }
         plan.waypoints[k] = Waypoint {
             pose,

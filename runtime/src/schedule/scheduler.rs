@@ -76,6 +76,8 @@ pub struct Scheduler {
     pending: Option<Plan>,
     scratch: Plan,
     order: ChunkOrder,
+    /// The newest measured joints, seeding the chunks' inverse kinematics.
+    q_rad: [f64; 6],
     outstanding: Option<Outstanding>,
     /// The chunk whose successor was requested while it executed.
     requested_for: Option<u64>,
@@ -97,6 +99,7 @@ impl Scheduler {
             pending: None,
             scratch: Plan::default(),
             order: ChunkOrder::default(),
+            q_rad: [0.0; 6],
             outstanding: None,
             requested_for: None,
             out: TickOutput {
@@ -135,6 +138,7 @@ impl Scheduler {
         self.out.infer_request = None;
         self.history
             .push(state.host_ns, TcpPose::from_ur(state.tcp_pose));
+        self.q_rad = state.q;
         if let Some(chunk) = chunk {
             let verdict = self.offer(chunk, now_ns);
             self.push(verdict);
@@ -171,6 +175,7 @@ impl Scheduler {
             history,
             now_ns,
             &self.order,
+            &self.q_rad,
             &self.cfg,
             &mut self.scratch,
         ) {

@@ -36,6 +36,8 @@ fn cfg(mode: Mode) -> ScheduleConfig {
         gripper_min_m: 0.0,
         gripper_max_m: 0.085,
         period_ns: PERIOD_NS,
+        // A UR5e with the default TCP and joint limits.
+        ..ScheduleConfig::from_config(&rt_config::Config::embedded())
     }
 }
 
@@ -484,6 +486,7 @@ fn waypoints_compose_deltas_from_the_pose_at_t_obs() {
             &history,
             10 * MS,
             &ChunkOrder::default(),
+            &[0.0; 6],
             &c,
             &mut plan,
         )
@@ -516,4 +519,67 @@ fn waypoints_compose_deltas_from_the_pose_at_t_obs() {
         let r = rotation::log(w[1].pose.orientation * anchor.orientation.inverse());
         assert!((w[0].twist.angular_rad_s - r / 0.2).length() < 1e-9);
     }
+}
+
+#[test]
+fn joint_space_checks_refuse_joint_limits_singularities_and_the_unreachable() {
+    let mut c = cfg(Mode::Sync);
+    c.workspace_min_m = DVec3::splat(-2.0);
+    c.workspace_max_m = DVec3::splat(2.0);
+    c.max_tilt_rad = std::f64::consts::PI;
+    let kin = c.kinematics;
+    let verdict = |c: &ScheduleConfig, q: [f64; 6], action: [f64; 7]| {
+        let mut history = StateHistory::new(16, PERIOD_NS);
+        history.push(0, kin.forward(&q));
+        history.push(10 * MS, kin.forward(&q));
+        let ch = chunk(1, 5 * MS, action);
+        let mut plan = Plan::default();
+        plan_chunk(
+            &ch,
+            &history,
+            10 * MS,
+            &ChunkOrder::default(),
+            &q,
+            c,
+            &mut plan,
+        )
+        .map(|()| ())
+        .map_err(|r| (r.reason, r.value))
+    };
+    let hold = [0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.04];
+    // A working pose: wrist pointing down, elbow bent.
+    let good = [0.3, -1.2, 1.4, -1.8, -1.57, 0.2];
+    assert_eq!(verdict(&c, good, hold), Ok(()));
+    // Wrist 3 limited to +-0.5 rad: a yaw of 0.02 rad per action from 0.2 leaves it by the 16th.
+    let mut tight = c;
+    tight.joint_max_rad[5] = 0.5;
+    let (reason, q6) = verdict(&tight, good, [0.0, 0.0, 0.0, 0.0, 0.0, -0.02, 0.04]).unwrap_err();
+    assert_eq!(reason, Reason::OutsideJointLimits);
+    assert!(q6 > 0.5 && q6 < 0.6, "{q6}");
+    // Wrist 2 at 0.05 rad from aligned, elbow at 0.05 rad from stretched: 0.1 rad margin.
+    let (reason, s) = verdict(&c, [0.3, -1.2, 1.4, -1.8, 0.05, 0.2], hold).unwrap_err();
+    assert_eq!(reason, Reason::NearSingularity);
+    assert!((s - 0.05f64.sin()).abs() < 1e-6, "{s}");
+    let (reason, _) = verdict(&c, [0.3, -1.2, 0.05, -1.8, -1.57, 0.2], hold).unwrap_err();
+    assert_eq!(reason, Reason::NearSingularity);
+    // A pose 1.5 m out, beyond the UR5e's 0.85 m reach: no branch reaches it.
+    let mut history = StateHistory::new(16, PERIOD_NS);
+    let far = TcpPose {
+        position_m: DVec3::new(1.5, 0.0, 0.3),
+        orientation: DQuat::from_rotation_x(std::f64::consts::PI),
+    };
+    history.push(0, far);
+    history.push(10 * MS, far);
+    let mut plan = Plan::default();
+    let r = plan_chunk(
+        &chunk(1, 5 * MS, hold),
+        &history,
+        10 * MS,
+        &ChunkOrder::default(),
+        &good,
+        &c,
+        &mut plan,
+    )
+    .unwrap_err();
+    assert_eq!((r.reason, r.value), (Reason::Unreachable, 0.0));
 }

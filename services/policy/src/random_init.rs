@@ -172,6 +172,7 @@ mod tests {
             &history,
             chunk.t_obs_ns,
             &ChunkOrder::default(),
+            &[0.0; 6],
             &sc,
             &mut Plan::default(),
         )
