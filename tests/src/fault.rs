@@ -86,7 +86,7 @@ fn deployment(base: &[(&str, String)], sections: &[(&str, &str)]) -> String {
 impl Up {
     /// Writes the deployment (with `sections` on top, see [`deployment`]) and starts
     /// `flowrt up` on it; returns at once (wait with [`Up::wait_ready`]). The servo runs with the
-    /// limits and the generous watchdog of [`crate::servo::Rig`], on SCHED_FIFO where permitted.
+    /// limits of [`crate::servo::Rig`] and the shipped watchdog, on SCHED_FIFO where permitted.
     pub fn start(test: &str, sections: &[(&str, &str)]) -> Up {
         let namespace = unique_namespace(test);
         let dir = tempfile::tempdir().expect("a temp dir");
@@ -108,7 +108,7 @@ impl Up {
             ),
             (
                 "servo",
-                "watchdog_ms = 200.0\nmax_lin_acc_m_s2 = 3.0\nmax_lin_jerk_m_s3 = 200.0".into(),
+                "max_lin_acc_m_s2 = 3.0\nmax_lin_jerk_m_s3 = 200.0".into(),
             ),
             (
                 "rt.servo",
@@ -475,12 +475,13 @@ pub fn reactions_path() -> PathBuf {
 }
 
 /// One line of `target/fault-reactions.jsonl`: how long a fault took to reach its controlled
-/// state. Printed and appended, never asserted (this machine is noisy).
+/// state, and the budget the configuration gives it where the test asserts one.
 pub struct Reaction {
     fault: &'static str,
     test: &'static str,
     expected: &'static str,
     reaction_ms: Option<f64>,
+    budget_ms: Option<f64>,
     detail: Option<String>,
 }
 
@@ -492,8 +493,15 @@ impl Reaction {
             test,
             expected: "",
             reaction_ms: None,
+            budget_ms: None,
             detail: None,
         }
+    }
+
+    /// The budget the test asserted the reaction against `[ns]`.
+    pub fn budget(mut self, budget_ns: u64) -> Reaction {
+        self.budget_ms = Some(budget_ns as f64 * 1e-6);
+        self
     }
 
     /// What the table shows where there is no reaction time (e.g. missed periods under stress).
@@ -520,6 +528,7 @@ impl Reaction {
             "fault": self.fault,
             "test": self.test,
             "reaction_ms": self.reaction_ms,
+            "budget_ms": self.budget_ms,
             "expected": self.expected,
             "unix_s": std::time::SystemTime::now()
                 .duration_since(std::time::UNIX_EPOCH)

@@ -120,9 +120,9 @@ impl Rig {
         let exclusive = crate::exclusive();
         let sim = Ursim::start(ursim_args);
         let namespace = unique_namespace(test);
-        // A generous watchdog: a loaded 2-core CI box can stall the simulator for tens of ms.
+        // The shipped servo.watchdog_ms (50 ms): the fault tests measure what a deployment runs.
         let toml = format!(
-            "[robot]\nrtde_port = {}\ndashboard_port = {}\nscript_port = {}\n\n[bus]\nnamespace = \"{namespace}\"\n\n[servo]\nwatchdog_ms = 200.0\n{servo}\n\n[cadence]\n{cadence}\n\n[rt.servo]\n{rt_servo}\n",
+            "[robot]\nrtde_port = {}\ndashboard_port = {}\nscript_port = {}\n\n[bus]\nnamespace = \"{namespace}\"\n\n[servo]\n{servo}\n\n[cadence]\n{cadence}\n\n[rt.servo]\n{rt_servo}\n",
             sim.rtde.port(),
             sim.dashboard.port(),
             sim.script.port()

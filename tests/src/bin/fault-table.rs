@@ -36,8 +36,8 @@ fn main() -> anyhow::Result<()> {
             rows.insert(test, (fault, v));
         }
     }
-    println!("| fault | expected behaviour | test | reaction |");
-    println!("| --- | --- | --- | ---: |");
+    println!("| fault | expected behaviour | test | reaction | budget (asserted) |");
+    println!("| --- | --- | --- | ---: | ---: |");
     for (test, (fault, v)) in &rows {
         let reaction = match (v["reaction_ms"].as_f64(), v["detail"].as_str()) {
             (Some(ms), Some(detail)) => format!("{ms:.0} ms ({detail})"),
@@ -46,7 +46,10 @@ fn main() -> anyhow::Result<()> {
             (None, None) => "-".to_owned(),
         };
         let expected = v["expected"].as_str().unwrap_or_default();
-        println!("| {fault} | {expected} | `{test}` | {reaction} |");
+        let budget = v["budget_ms"]
+            .as_f64()
+            .map_or("-".to_owned(), |ms| format!("{ms:.0} ms"));
+        println!("| {fault} | {expected} | `{test}` | {reaction} | {budget} |");
     }
     Ok(())
 }

@@ -30,13 +30,45 @@ fn state_lag_ms(rig: &Rig, from_ns: u64, to_ns: u64) -> f64 {
     lags.iter().sum::<f64>() / lags.len() as f64
 }
 
-/// After `inject`: the link fault was reported, the arm came to rest on the controller, nothing
-/// moved or cleared for a while, and after `heal` motion resumed on fresh state and a fresh
-/// chunk; appends `reaction` (inject -> `Fault` and at rest) and stops the servo.
+/// How a link fault must be detected: within the silent-link threshold (`servo.watchdog_ms`)
+/// after the last package, or at once when the socket says so.
+#[derive(Clone, Copy)]
+enum Detection {
+    AfterWatchdog,
+    AtOnce,
+}
+
+/// The configuration's budget from the fault to `Fault(LinkLost)`: the watchdog (when the link
+/// falls silent) plus two servo periods (the last package's period and the tick that notices).
+fn detection_budget_ns(rig: &Rig, detection: Detection) -> u64 {
+    let s = &rig.config.servo;
+    let watchdog_ns = (s.watchdog_ms * 1e6) as u64;
+    let periods_ns = 2 * s.period_ns();
+    match detection {
+        Detection::AfterWatchdog => watchdog_ns + periods_ns,
+        Detection::AtOnce => periods_ns,
+    }
+}
+
+/// The servo's worst wake-up lateness this run `[ns]` (its summary, written at exit): what this
+/// VM's scheduling adds to any budget, reported beside it rather than hidden in a constant.
+fn worst_wake_up_ns(rig: &Rig) -> u64 {
+    let text = std::fs::read_to_string(&rig.summary).expect("the servo's summary");
+    let v: serde_json::Value = serde_json::from_str(&text).expect("the summary is JSON");
+    v["wake_latency_ns"]["max"]
+        .as_u64()
+        .expect("wake_latency_ns.max")
+}
+
+/// After `inject`: the link fault was reported within its budget, the arm came to rest on the
+/// controller, nothing moved or cleared for a while, and after `heal` motion resumed on fresh
+/// state and a fresh chunk; appends `reaction` (inject -> `Fault` and at rest) and stops the
+/// servo.
 fn stops_then_resumes(
     (mut rig, mut producer, watch): (Rig, Producer, ArmWatch),
     inject: impl FnOnce(&Rig),
     heal: impl FnOnce(&Rig),
+    detection: Detection,
     reaction: Reaction,
 ) {
     let (rig, producer) = (&mut rig, &mut producer);
@@ -74,12 +106,36 @@ fn stops_then_resumes(
             .all(|p| p.state.host_ns > fault_ns),
         "a state from before the fault was acted on after it"
     );
-    reaction.measured(t0, fault_ns.max(rest_ns)).append();
     assert!(rig.stop().success());
+    let budget_ns = detection_budget_ns(rig, detection);
+    let detected_ns = fault_ns.saturating_sub(t0);
+    let wake_ns = worst_wake_up_ns(rig);
+    println!(
+        "detected after {:.1} ms; budget {:.1} ms; worst servo wake-up this run {:.1} ms",
+        detected_ns as f64 * 1e-6,
+        budget_ns as f64 * 1e-6,
+        wake_ns as f64 * 1e-6
+    );
+    assert!(
+        detected_ns <= budget_ns + wake_ns,
+        "LinkLost {:.1} ms after the fault: over the budget of {:.1} ms (servo.watchdog_ms and two periods) by more than this run's worst servo wake-up ({:.1} ms)",
+        detected_ns as f64 * 1e-6,
+        budget_ns as f64 * 1e-6,
+        wake_ns as f64 * 1e-6
+    );
+    reaction
+        .measured(t0, fault_ns.max(rest_ns))
+        .budget(budget_ns)
+        .detail(format!(
+            "LinkLost after {:.0} ms, at rest after {:.0} ms",
+            detected_ns as f64 * 1e-6,
+            rest_ns.saturating_sub(t0) as f64 * 1e-6
+        ))
+        .append();
 }
 
 /// Fault: every RTDE package from the controller delayed by 30 ms plus up to 20 ms of jitter.
-/// Expected: rides through (well inside the 200 ms watchdog): no fault, no starvation, chunks
+/// Expected: rides through (the packages' spacing stays inside the shipped 50 ms watchdog): no fault, no starvation, chunks
 /// keep being accepted and executed; the lag shows in `robot/state` (host time against the
 /// controller's clock). Measures: the added lag of the states.
 #[test]
@@ -120,32 +176,34 @@ fn delay_and_jitter_within_the_watchdog_ride_through() {
     .append();
 }
 
-/// Fault: 40 dropped state packages (80 ms), then every package until told otherwise.
-/// Expected: the short loss rides through (no fault); the long one is a lost link: `Fault
-/// (LinkLost)`, the arm stopped by the program's watchdog, then reconnection and motion again
-/// once packages flow. Measures: drops -> `Fault` and -> at rest.
+/// Fault: 15 dropped state packages (30 ms, under the shipped 50 ms watchdog), then every
+/// package until told otherwise. Expected: the short loss rides through (no fault); the long one
+/// is a lost link: `Fault(LinkLost)` within the watchdog and two periods, the arm stopped by the
+/// program's watchdog, then reconnection and motion again once packages flow. Measures: drops ->
+/// `Fault` and -> at rest.
 #[test]
 fn dropped_packages_ride_through_below_the_watchdog_and_stop_the_arm_above_it() {
     let _one = one_at_a_time();
     let (mut rig, mut producer, watch) = moving_rig("link_drop", &[]);
     let dropped = rig.sim.counter("data_dropped");
-    assert_eq!(rig.sim.control("drop 40"), "ok");
+    assert_eq!(rig.sim.control("drop 15"), "ok");
     rig.run_for(Duration::from_millis(800), Some(&mut producer));
-    assert_eq!(rig.sim.counter("data_dropped") - dropped, 40);
+    assert_eq!(rig.sim.counter("data_dropped") - dropped, 15);
     assert!(
         !rig.has(EventKind::Fault) && !rig.has(EventKind::Starved),
-        "80 ms of lost packages did not ride through: {:?}",
+        "30 ms of lost packages did not ride through: {:?}",
         rig.kinds()
     );
     stops_then_resumes(
         (rig, producer, watch),
         |r| assert_eq!(r.sim.control("drop 1000000"), "ok"),
         |r| assert_eq!(r.sim.control("drop 0"), "ok"),
+        Detection::AfterWatchdog,
         Reaction::new(
             "RTDE packages dropped (all, until healed)",
             "faults/link.rs: dropped_packages_ride_through_below_the_watchdog_and_stop_the_arm_above_it",
         )
-        .expected("Fault(LinkLost) after servo.watchdog_ms (200 ms) of silence; arm stopped by the program watchdog"),
+        .expected("Fault(LinkLost) after servo.watchdog_ms (50 ms, shipped) of silence; arm stopped by the program watchdog"),
     );
 }
 
@@ -160,11 +218,12 @@ fn a_frozen_stream_stops_the_arm_and_motion_resumes_after_the_thaw() {
         moving_rig("link_freeze", &[]),
         |r| assert_eq!(r.sim.control("freeze on"), "ok"),
         |r| assert_eq!(r.sim.control("freeze off"), "ok"),
+        Detection::AfterWatchdog,
         Reaction::new(
             "RTDE stream frozen",
             "faults/link.rs: a_frozen_stream_stops_the_arm_and_motion_resumes_after_the_thaw",
         )
-        .expected("Fault(LinkLost) after servo.watchdog_ms (200 ms) of silence; arm stopped by the program watchdog"),
+        .expected("Fault(LinkLost) after servo.watchdog_ms (50 ms, shipped) of silence; arm stopped by the program watchdog"),
     );
 }
 
@@ -185,10 +244,11 @@ fn a_closed_and_refused_link_stops_the_arm_on_the_controller() {
             assert!(r.sim.counter("refused") >= 1, "the servo never retried");
             assert_eq!(r.sim.control("refuse off"), "ok");
         },
+        Detection::AtOnce,
         Reaction::new(
             "RTDE connection closed, reconnection refused",
             "faults/link.rs: a_closed_and_refused_link_stops_the_arm_on_the_controller",
         )
-        .expected("Fault(LinkLost) at once; arm stopped by the program watchdog (200 ms); reconnect with backoff"),
+        .expected("Fault(LinkLost) at once; arm stopped by the program watchdog (50 ms); reconnect with backoff"),
     );
 }

@@ -441,6 +441,7 @@ fn a_hung_service_that_stops_pinging_its_watchdog_is_killed_and_restarted() {
     Reaction::new("SIGSTOP flowrt-camera (hung, no watchdog ping)", test)
         .expected("killed after its WATCHDOG_USEC (2 s) and restarted, as systemd would")
         .measured(t0, killed)
+        .budget(4_000_000_000)
         .append();
     let status = up.stop();
     assert!(
