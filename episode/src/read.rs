@@ -4,10 +4,7 @@
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
-use enumset::enum_set;
-use mcap::read::Options;
-
-use super::recover::{RecoveryStats, salvage};
+use super::recover::{RecoveryStats, Salvage, salvage};
 use super::write::SUMMARY_METADATA;
 
 /// An episode could not be read.
@@ -127,12 +124,14 @@ impl Recording {
         }
     }
 
-    /// Every readable message in file order; a truncated tail ends the stream.
-    pub fn messages(&self) -> Result<impl Iterator<Item = mcap::Message<'static>> + '_, ReadError> {
-        let stream =
-            mcap::MessageStream::new_with_options(&self.map, enum_set!(Options::IgnoreEndMagic))
-                .map_err(|e| self.mcap_err(e))?;
-        Ok(stream.map_while(Result::ok))
+    /// Every message that still decodes, in file order: a truncated tail ends the stream, corrupt
+    /// records in between are skipped (and counted by `recover`). Lengths the file claims are
+    /// checked before `mcap` reads them.
+    pub fn messages(&self) -> Result<impl Iterator<Item = mcap::Message<'_>> + '_, ReadError> {
+        if !self.map.starts_with(mcap::MAGIC) {
+            return Err(self.mcap_err(mcap::McapError::BadMagic));
+        }
+        Ok(Salvage::new(&self.map))
     }
 
     /// The summary and counts.
