@@ -142,6 +142,16 @@ fn read_record<'a>(
     out: &mut Vec<mcap::Message<'a>>,
 ) -> mcap::McapResult<()> {
     if op == op::CHUNK {
+        // An uncompressed chunk's records must each fit in it: mcap's reader subtracts their
+        // lengths from what is left unchecked (an overflow the fuzzer hit).
+        if let Record::Chunk { header, data } = parse_record(op, &record[RECORD_HEADER..])?
+            && header.compression.is_empty()
+        {
+            let mut at = 0;
+            while at < data.len() {
+                at = framed(&data, at).ok_or(mcap::McapError::UnexpectedEoc)?.end;
+            }
+        }
         for r in chunk_records(record)? {
             take(r, channels, out)?;
         }
