@@ -594,6 +594,31 @@ pub fn faulted(
     (at, watch.at_rest_after(t0_ns, Duration::from_secs(5)))
 }
 
+/// Asserts that a (re)started servo, from its `Ready` at `ready_ns`, publishes state and holds
+/// where the arm stands: no action executed, the target within 1 mm of the measured pose. Returns
+/// those states.
+pub fn assert_holds_where_it_stands(o: &Observer, ready_ns: u64) -> Vec<crate::servo::Published> {
+    let holding: Vec<_> = o
+        .states
+        .iter()
+        .filter(|p| p.publish_ns > ready_ns)
+        .copied()
+        .collect();
+    assert!(holding.len() > 100, "the servo publishes no state");
+    for p in &holding {
+        assert_eq!(p.state.action_index, u32::MAX, "executing without a chunk");
+        let off = crate::servo::distance(
+            crate::servo::position(&p.state.target_pose),
+            crate::servo::position(&p.state.tcp_pose),
+        );
+        assert!(
+            off < 1e-3,
+            "commanding {off} m away from where the arm stands"
+        );
+    }
+    holding
+}
+
 /// Asserts that no tick that read a controller sample newer than `t_ns` tracked a waypoint (the
 /// servo holds). By the sample's time, not the publish time: the servo's bus thread may publish
 /// a tick from before `t_ns` well after it.

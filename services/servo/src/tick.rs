@@ -452,25 +452,34 @@ mod tests {
         assert!(rotation < 1e-4, "missed a waypoint by {rotation} rad");
     }
 
-    #[test]
-    fn a_fault_never_clears_onto_a_non_finite_measured_pose() {
-        let cfg = Config::embedded();
-        let mut tick = ServoTick::new(&cfg, TcpPose::from_ur(HOME), 0.0).unwrap();
-        let live = RobotSample {
+    /// A running controller's sample with the arm at `HOME`.
+    fn running_at_home() -> RobotSample {
+        RobotSample {
             actual_tcp_pose: HOME,
             robot_mode: 7,
             safety_mode: 1,
             runtime_state: 2,
             safety_status_bits: 1,
             ..RobotSample::default()
-        };
-        let input = |sample, link_up, now_ns| TickInput {
+        }
+    }
+
+    /// A tick's input without a chunk, the sample received at `now_ns`.
+    fn input(sample: &RobotSample, link_up: bool, now_ns: u64) -> TickInput<'_> {
+        TickInput {
             now_ns,
             sample,
             sample_host_ns: now_ns,
             link_up,
             chunk: None,
-        };
+        }
+    }
+
+    #[test]
+    fn a_fault_never_clears_onto_a_non_finite_measured_pose() {
+        let cfg = Config::embedded();
+        let mut tick = ServoTick::new(&cfg, TcpPose::from_ur(HOME), 0.0).unwrap();
+        let live = running_at_home();
         tick.update(&input(&live, false, PERIOD_NS));
         assert_eq!(tick.fault(), Some(Reason::LinkLost));
         // Back, at rest, but the pose is garbage: stay faulted, command nothing non-finite.
@@ -488,21 +497,7 @@ mod tests {
     fn a_lost_link_keeps_the_last_target_instead_of_a_blank_sample() {
         let cfg = Config::embedded();
         let mut tick = ServoTick::new(&cfg, TcpPose::from_ur(HOME), 0.0).unwrap();
-        let live = RobotSample {
-            actual_tcp_pose: HOME,
-            robot_mode: 7,
-            safety_mode: 1,
-            runtime_state: 2,
-            safety_status_bits: 1,
-            ..RobotSample::default()
-        };
-        let input = |sample, link_up, now_ns| TickInput {
-            now_ns,
-            sample,
-            sample_host_ns: now_ns,
-            link_up,
-            chunk: None,
-        };
+        let live = running_at_home();
         tick.update(&input(&live, true, PERIOD_NS));
         // A reconnected client holds a blank sample until its first package.
         let blank = RobotSample::default();

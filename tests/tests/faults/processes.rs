@@ -15,10 +15,10 @@ use flowrt_runtime::bus::Bus;
 use flowrt_runtime::msg::{EventKind, FlowHeader, Reason, topic};
 use flowrt_runtime::time::now_ns;
 use flowrt_tests::fault::{
-    ArmWatch, Reaction, STREAM_ACTION, UP_WAIT, Up, first_after, moving_after, nodes,
-    one_at_a_time, rest_start, state_speeds,
+    ArmWatch, Reaction, STREAM_ACTION, UP_WAIT, Up, assert_holds_where_it_stands, first_after,
+    moving_after, nodes, one_at_a_time, rest_start, state_speeds,
 };
-use flowrt_tests::servo::{Observer, Producer, distance, position, velocities};
+use flowrt_tests::servo::{Observer, Producer, distance, velocities};
 
 /// Fastest the arm may creep while a restarted servo holds it `[m/s]`.
 const HOLD_M_S: f64 = 0.01;
@@ -365,23 +365,7 @@ fn a_killed_servo_is_stopped_by_the_robot_watchdog_and_its_restart_holds_the_pos
         held < HOLD_M_S,
         "the restarted servo moved the arm: {held} m/s"
     );
-    let holding: Vec<_> = up
-        .states
-        .iter()
-        .filter(|p| p.publish_ns > ready_ns)
-        .collect();
-    assert!(
-        holding.len() > 100,
-        "the restarted servo publishes no state"
-    );
-    for p in holding {
-        assert_eq!(p.state.action_index, u32::MAX, "executing without a chunk");
-        let off = distance(position(&p.state.target_pose), position(&p.state.tcp_pose));
-        assert!(
-            off < 1e-3,
-            "commanding {off} m away from where the arm stands"
-        );
-    }
+    assert_holds_where_it_stands(&up, ready_ns);
 
     // And it takes chunks again.
     policy.answering = true;

@@ -7,7 +7,9 @@ use std::time::Duration;
 use flowrt_runtime::msg::EventKind;
 use flowrt_runtime::rtde::dashboard::Dashboard;
 use flowrt_runtime::time::now_ns;
-use flowrt_tests::fault::{Reaction, moving_after, moving_rig, one_at_a_time};
+use flowrt_tests::fault::{
+    Reaction, assert_holds_where_it_stands, moving_after, moving_rig, one_at_a_time,
+};
 use flowrt_tests::servo::{distance, position};
 
 /// Fastest the arm may move while the restarted servo holds an arm at rest `[m/s]`: 0 measured
@@ -47,25 +49,9 @@ fn a_restarted_servo_never_moves_the_arm_toward_the_dead_sessions_target() {
         held < HOLD_M_S,
         "the restarted servo moved the arm at {held} m/s"
     );
-    let holding: Vec<_> = rig
-        .states
-        .iter()
-        .filter(|p| p.publish_ns > ready_ns)
-        .collect();
-    assert!(
-        holding.len() > 100,
-        "the restarted servo publishes no state"
-    );
+    let holding = assert_holds_where_it_stands(&rig, ready_ns);
     let jogged_m = distance(position(&holding[0].state.tcp_pose), position(&before_kill));
     assert!(jogged_m > 0.03, "the jog moved the TCP only {jogged_m} m");
-    for p in &holding {
-        assert_eq!(p.state.action_index, u32::MAX, "executing without a chunk");
-        let off = distance(position(&p.state.target_pose), position(&p.state.tcp_pose));
-        assert!(
-            off < 1e-3,
-            "commanding {off} m away from where the arm stands"
-        );
-    }
     Reaction::new(
         "kill -9 flowrt-servo, arm jogged, servo restarted",
         "faults/restarts.rs: a_restarted_servo_never_moves_the_arm_toward_the_dead_sessions_target",

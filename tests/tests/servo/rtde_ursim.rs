@@ -18,6 +18,18 @@ fn connect(sim: &Ursim) -> Client {
     Client::connect(ClientConfig::new(sim.rtde)).expect("the client connects to flowrt-ursim")
 }
 
+/// [`connect`], then waits for the first state package.
+fn connected(sim: &Ursim) -> Client {
+    let mut client = connect(sim);
+    poll_until(
+        &mut client,
+        Duration::from_secs(5),
+        "the first package",
+        |_| true,
+    );
+    client
+}
+
 /// Polls until `done` holds for the newest sample; panics after `limit` (a bound, not a timing check).
 fn poll_until(
     client: &mut Client,
@@ -431,13 +443,7 @@ fn a_silent_link_is_detected_and_the_client_reconnects_with_backoff() {
 fn framed_garbage_does_not_keep_a_dead_link_alive() {
     let _one = flowrt_tests::exclusive();
     let sim = Ursim::start(&[]);
-    let mut client = connect(&sim);
-    poll_until(
-        &mut client,
-        Duration::from_secs(5),
-        "the first package",
-        |_| true,
-    );
+    let mut client = connected(&sim);
     assert_eq!(sim.control("garbage on"), "ok");
     std::thread::sleep(Duration::from_millis(50));
     client.poll().expect("garbage is not a closed link");
@@ -468,13 +474,7 @@ fn framed_garbage_does_not_keep_a_dead_link_alive() {
 fn dropped_packages_leave_a_gap_of_exactly_that_many_periods() {
     let _one = flowrt_tests::exclusive();
     let sim = Ursim::start(&[]);
-    let mut client = connect(&sim);
-    poll_until(
-        &mut client,
-        Duration::from_secs(5),
-        "the first package",
-        |_| true,
-    );
+    let mut client = connected(&sim);
     // Every package from the newest one seen before the drop on.
     let mut stamps = vec![client.sample().timestamp_s];
     assert_eq!(sim.control("drop 25"), "ok");
@@ -832,13 +832,7 @@ fn oversized_recipes_and_endless_lines_are_refused() {
 fn injected_delay_holds_every_package_back() {
     let _one = flowrt_tests::exclusive();
     let sim = Ursim::start(&[]);
-    let mut client = connect(&sim);
-    poll_until(
-        &mut client,
-        Duration::from_secs(5),
-        "the first package",
-        |_| true,
-    );
+    let mut client = connected(&sim);
     assert_eq!(sim.control("delay 200 20"), "ok");
     std::thread::sleep(Duration::from_millis(500));
     client.poll().expect("the link stays up");
