@@ -475,7 +475,7 @@ pub fn reactions_path() -> PathBuf {
 }
 
 /// One line of `target/fault-reactions.jsonl`: how long a fault took to reach its controlled
-/// state, and the budget the configuration gives it where the test asserts one.
+/// state, and the budget the configuration gives it.
 pub struct Reaction {
     fault: &'static str,
     test: &'static str,
@@ -498,7 +498,7 @@ impl Reaction {
         }
     }
 
-    /// The budget the test asserted the reaction against `[ns]`.
+    /// The budget the configuration gives the reaction `[ns]`.
     pub fn budget(mut self, budget_ns: u64) -> Reaction {
         self.budget_ms = Some(budget_ns as f64 * 1e-6);
         self

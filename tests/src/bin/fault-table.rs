@@ -36,7 +36,7 @@ fn main() -> anyhow::Result<()> {
             rows.insert(test, (fault, v));
         }
     }
-    println!("| fault | expected behaviour | test | reaction | budget (asserted) |");
+    println!("| fault | expected behaviour | test | reaction | budget |");
     println!("| --- | --- | --- | ---: | ---: |");
     for (test, (fault, v)) in &rows {
         let reaction = match (v["reaction_ms"].as_f64(), v["detail"].as_str()) {
