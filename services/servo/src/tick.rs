@@ -204,11 +204,13 @@ impl ServoTick {
         self.begin_events();
         self.events_sent = true;
         self.out.infer_request = None;
-        if input.link_up || self.last_sample.is_none() {
-            self.last_sample = Some((*input.sample, input.sample_host_ns));
+        let read = (*input.sample, input.sample_host_ns);
+        let kept = self.last_sample.get_or_insert(read);
+        if input.link_up {
+            *kept = read;
         }
-        let (sample, sample_host_ns) = self.last_sample.as_ref().expect("set above");
-        self.out.state = read_state(sample, *sample_host_ns, self.ticks);
+        let (sample, sample_host_ns) = *kept;
+        self.out.state = read_state(&sample, sample_host_ns, self.ticks);
         let now_ns = input.now_ns;
         let state = self.out.state;
         let measured = TcpPose::from_ur(state.tcp_pose);
