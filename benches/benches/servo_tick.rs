@@ -20,6 +20,7 @@ fn tick(c: &mut Criterion) {
         safety_mode: 1,
         runtime_state: 2,
         safety_status_bits: 1,
+        speed_scaling: 1.0,
         ..RobotSample::default()
     };
     let (mut now_ns, mut k, mut next_id) = (1_000_000_000u64, 0u64, 1u64);

@@ -29,6 +29,11 @@ pub struct Ursim {
     pub realtime_port: u16,
     /// Port of the fault-injection control channel (0: off, the default).
     pub control_port: u16,
+    /// The pendant's speed slider at start, 0..=1 (1: full speed).
+    pub speed_slider: f64,
+    /// The speed scaling Reduced mode applies on top of the slider. A real controller slows a
+    /// motion only as far as its Reduced limits require; the simulator applies this fraction.
+    pub reduced_speed_fraction: f64,
 }
 
 impl Ursim {
@@ -78,6 +83,8 @@ impl Section for Ursim {
             primary_port: r.uint("primary_port", 30001, 0..=65535) as u16,
             realtime_port: r.uint("realtime_port", 30003, 0..=65535) as u16,
             control_port: r.uint("control_port", 0, 0..=65535) as u16,
+            speed_slider: r.float("speed_slider", 1.0, 0.0..=1.0),
+            reduced_speed_fraction: r.float("reduced_speed_fraction", 0.5, 0.01..=1.0),
         }
     }
 }

@@ -14,7 +14,7 @@ use flowrt_fuzz::chunk_input::{
 };
 use flowrt_runtime::motion::TcpPose;
 use flowrt_runtime::msg::{ActionChunk, CONTRACT_VERSION, MAX_ACTIONS};
-use flowrt_runtime::schedule::{ChunkOrder, Plan, ScheduleConfig, StateHistory, plan_chunk};
+use flowrt_runtime::schedule::{ChunkOrder, Now, Plan, ScheduleConfig, StateHistory, plan_chunk};
 use glam::DVec3;
 
 /// The newest state in the history, CLOCK_MONOTONIC ns (an uptime of 100 s).
@@ -103,7 +103,15 @@ fn main() {
         }
 
         *plan = Plan::default();
-        let result = plan_chunk(&chunk, history, now_ns, &order, &q_now, &cfg, &mut plan);
+        let result = plan_chunk(
+            &chunk,
+            history,
+            Now::full_speed(now_ns),
+            &order,
+            &q_now,
+            &cfg,
+            &mut plan,
+        );
         if verbose {
             eprintln!(
                 "len {} t_obs {} now {now_ns}: {result:?}",
@@ -126,7 +134,7 @@ fn history_at(ur: [f64; 6], cfg: &ScheduleConfig) -> StateHistory {
         let back_s = (NEWEST_NS - t) as f64 * 1e-9;
         let mut pose = ur;
         pose[0] -= 1e-3 * back_s;
-        history.push(t, TcpPose::from_ur(pose));
+        history.push(t, TcpPose::from_ur(pose).into());
         t += cfg.period_ns;
     }
     history
@@ -160,7 +168,8 @@ fn check_plan(
     assert_eq!(plan.request_seq, chunk.timing.request_seq);
     let anchor = history
         .at(chunk.t_obs_ns)
-        .expect("an accepted chunk has an anchor");
+        .expect("an accepted chunk has an anchor")
+        .pose;
     let mut prev = anchor;
     let mut q = *q_now;
     for (k, w) in plan.waypoints().iter().enumerate() {

@@ -42,7 +42,8 @@ pub struct RobotState {
     pub gripper_width_m: f64,
     /// Commanded gripper width, m.
     pub gripper_target_m: f64,
-    /// RTDE `speed_scaling` (0..=1).
+    /// RTDE `speed_scaling` (0..=1): the speed slider and Reduced mode together; the servo's
+    /// chunk timeline runs at it.
     pub speed_scaling: f64,
     /// The chunk being executed (0 when none).
     pub chunk_id: u64,
@@ -69,7 +70,8 @@ impl Default for RobotState {
             target_pose: [0.0; 6],
             gripper_width_m: 0.0,
             gripper_target_m: 0.0,
-            speed_scaling: 0.0,
+            // Full speed until a controller says otherwise: the scheduler's timeline runs on it.
+            speed_scaling: 1.0,
             chunk_id: 0,
         }
     }

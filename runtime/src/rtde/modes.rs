@@ -95,6 +95,8 @@ pub const SAFETY_BIT_PROTECTIVE_STOPPED: u32 = 1 << 2;
 pub const SAFETY_BIT_EMERGENCY_STOPPED: u32 = 1 << 7;
 /// `safety_status_bits`: bit 0 is set in normal mode.
 pub const SAFETY_BIT_NORMAL: u32 = 1 << 0;
+/// `safety_status_bits`: Reduced mode.
+pub const SAFETY_BIT_REDUCED: u32 = 1 << 1;
 /// `robot_status_bits`: bit 0 power on, 1 program running, 2 teach button, 3 power button.
 pub const ROBOT_BIT_POWER_ON: u32 = 1 << 0;
 pub const ROBOT_BIT_PROGRAM_RUNNING: u32 = 1 << 1;

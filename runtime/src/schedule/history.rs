@@ -38,8 +38,9 @@ pub struct History<T> {
     tolerance_ns: u64,
 }
 
-/// The history of measured TCP poses the servo's scheduler keeps.
-pub type StateHistory = History<TcpPose>;
+/// The history the servo's scheduler keeps: measured TCP poses, each with where the chunk
+/// timeline stood.
+pub type StateHistory = History<super::Anchor>;
 
 impl<T: Interpolate> History<T> {
     /// Room for `capacity` samples (at least 2); a lookup up to `tolerance_ns` after the newest
@@ -142,7 +143,7 @@ mod tests {
 
     #[test]
     fn interpolates_between_samples_and_forgets_the_oldest() {
-        let mut h = StateHistory::new(4, 2);
+        let mut h = History::<TcpPose>::new(4, 2);
         for k in 0..6u64 {
             assert!(h.push(k * 10, pose(k as f64, 0.1 * k as f64)));
         }
@@ -163,7 +164,7 @@ mod tests {
 
     #[test]
     fn the_nearest_sample_holds_outside_the_history() {
-        let mut h = StateHistory::new(2, 0);
+        let mut h = History::<TcpPose>::new(2, 0);
         assert_eq!(h.at_or_nearest(5), None);
         for (t, x) in [(10, 0.1), (20, 0.2), (30, 0.3)] {
             h.push(t, pose(x, 0.0));
@@ -178,7 +179,7 @@ mod tests {
 
     #[test]
     fn a_non_finite_sample_is_never_recorded() {
-        let mut h = StateHistory::new(4, 0);
+        let mut h = History::<TcpPose>::new(4, 0);
         assert!(!h.push(1, pose(f64::NAN, 0.0)));
         assert!(h.is_empty());
     }

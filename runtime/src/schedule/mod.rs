@@ -40,6 +40,7 @@ mod latency;
 mod order;
 mod plan;
 mod scheduler;
+mod timeline;
 
 pub use compose::{compose, delta_rotation};
 pub use config::ScheduleConfig;
@@ -48,6 +49,7 @@ pub use latency::LatencyEstimate;
 pub use order::ChunkOrder;
 pub use plan::{Plan, Rejection, Waypoint, plan_chunk};
 pub use scheduler::{Command, MAX_EVENTS_PER_TICK, Scheduler, TickOutput};
+pub use timeline::{Anchor, MIN_SCALING, Now, ScaledClock};
 
 #[cfg(test)]
 mod tests;

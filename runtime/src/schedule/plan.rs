@@ -5,7 +5,7 @@ use rt_config::Mode;
 
 use super::compose::{compose, delta_rotation};
 use super::history::StateHistory;
-use super::{ChunkOrder, ScheduleConfig};
+use super::{ChunkOrder, Now, ScheduleConfig};
 use crate::motion::{TcpPose, TcpTwist, rotation};
 use crate::msg::{ActionChunk, CONTRACT_VERSION, MAX_ACTIONS, Reason};
 
@@ -18,7 +18,8 @@ pub struct Waypoint {
     pub twist: TcpTwist,
     /// Gripper width target `[m]`.
     pub gripper_m: f64,
-    /// When it is due `[ns, CLOCK_MONOTONIC]`.
+    /// When it is due: on the chunk timeline in a [`Plan`] (see [`Now`]), CLOCK_MONOTONIC in a
+    /// [`super::Command::Track`] `[ns]`.
     pub due_ns: u64,
     /// The chunk it comes from.
     pub chunk_id: u64,
@@ -97,13 +98,14 @@ fn reject(reason: Reason, value: f64) -> Rejection {
 }
 
 /// Checks `chunk` whole and, when it passes, writes its waypoints into `plan`: the deltas composed
-/// in order from the pose the history holds at `t_obs`, action k due at `t_obs + (k + 1) * dt`.
-/// `order` says which chunks are newer than the accepted ones; `q_now_rad` (the measured joints)
-/// seeds the inverse kinematics of the joint-space checks. Allocates nothing.
+/// in order from the pose the history holds at `t_obs`, action k due `(k + 1) * dt` after `t_obs`
+/// on the chunk timeline. `order` says which chunks are newer than the accepted ones; `q_now_rad`
+/// (the measured joints) seeds the inverse kinematics of the joint-space checks. Allocates
+/// nothing.
 pub fn plan_chunk(
     chunk: &ActionChunk,
     history: &StateHistory,
-    now_ns: u64,
+    now: Now,
     order: &ChunkOrder,
     q_now_rad: &[f64; 6],
     cfg: &ScheduleConfig,
@@ -126,19 +128,24 @@ pub fn plan_chunk(
     {
         return Err(reject(Reason::NonFinite, k as f64));
     }
-    if chunk.t_obs_ns > now_ns {
+    if chunk.t_obs_ns > now.real_ns {
         return Err(reject(Reason::NoStateAtObs, chunk.t_obs_ns as f64 * 1e-9));
     }
-    let age_ns = now_ns - chunk.t_obs_ns;
+    let age_ns = now.real_ns - chunk.t_obs_ns;
     if age_ns > cfg.max_obs_age_ns {
         return Err(reject(Reason::TooOld, age_ns as f64 * 1e-9));
     }
-    let last_due_ns = chunk.due_ns(len - 1);
-    if cfg.mode == Mode::Pipelined && last_due_ns < now_ns + cfg.exec_latency_ns {
+    // t_obs on the timeline; the nearest state says where it stood for a chunk past the history.
+    let obs_ns = history
+        .at_or_nearest(chunk.t_obs_ns)
+        .map_or(chunk.t_obs_ns, |a| a.scaled_ns(chunk.t_obs_ns));
+    let due_ns = |k: usize| obs_ns + (k as u64 + 1) * chunk.dt_ns;
+    let earliest_ns = now.scaled_at(now.real_ns + cfg.exec_latency_ns);
+    if cfg.mode == Mode::Pipelined && due_ns(len - 1) < earliest_ns {
         // Every action would be skipped.
         return Err(reject(Reason::TooOld, age_ns as f64 * 1e-9));
     }
-    let Some(anchor) = history.at(chunk.t_obs_ns) else {
+    let Some(anchor) = history.at(chunk.t_obs_ns).map(|a| a.pose) else {
         return Err(reject(Reason::NoStateAtObs, chunk.t_obs_ns as f64 * 1e-9));
     };
     // After the staleness checks: a stale chunk is reported as such, whoever sent it.
@@ -200,7 +207,7 @@ pub fn plan_chunk(
             pose,
             twist: TcpTwist::default(),
             gripper_m,
-            due_ns: chunk.due_ns(k),
+            due_ns: due_ns(k),
             chunk_id: chunk.chunk_id,
             action_index: k as u32,
         };

@@ -3,7 +3,7 @@
 use rt_config::Mode;
 
 use super::plan::{Plan, Rejection, Waypoint, plan_chunk};
-use super::{ChunkOrder, LatencyEstimate, ScheduleConfig, StateHistory};
+use super::{Anchor, ChunkOrder, LatencyEstimate, Now, ScaledClock, ScheduleConfig, StateHistory};
 use crate::motion::{TcpPose, TcpTwist};
 use crate::msg::{ActionChunk, EventKind, InferRequest, Reason, RobotState, ServoEvent};
 
@@ -15,9 +15,10 @@ pub const MAX_EVENTS_PER_TICK: usize = 8;
 pub enum Command {
     /// No chunk yet: keep the pose.
     Hold,
-    /// Head for this waypoint.
+    /// Head for this waypoint: due in CLOCK_MONOTONIC and passed at the velocity the speed
+    /// scaling allows now.
     Track(Waypoint),
-    /// Decelerate to a stop within limits (starved, or waiting in sync mode).
+    /// Decelerate to a stop within limits (starved, waiting in sync mode, or the robot paused).
     Stop,
 }
 
@@ -62,9 +63,11 @@ struct Outstanding {
 /// The chunk cadence of DESIGN.md over plain values; allocates only in [`Scheduler::new`].
 ///
 /// Every chunk that runs contributes exactly h_e actions (fewer only if its end comes first); an
-/// accepted chunk that has not started yet is replaced by a newer one.
+/// accepted chunk that has not started yet is replaced by a newer one. Waypoints fall due on the
+/// timeline of [`ScaledClock`], which runs at the controller's speed scaling.
 pub struct Scheduler {
     cfg: ScheduleConfig,
+    clock: ScaledClock,
     history: StateHistory,
     latency: LatencyEstimate,
     phase: Phase,
@@ -90,6 +93,7 @@ impl Scheduler {
         let blank = ServoEvent::new(EventKind::Ready, Reason::None, 0, 0, 0.0);
         Self {
             history: StateHistory::new(cfg.history_len(), 2 * cfg.period_ns),
+            clock: ScaledClock::default(),
             cfg,
             latency: LatencyEstimate::default(),
             phase: Phase::Idle,
@@ -126,8 +130,8 @@ impl Scheduler {
         self.latency.ns()
     }
 
-    /// One tick at `now_ns`: records `state` in the history, takes `chunk` if one arrived, and says
-    /// what to do. Allocates nothing.
+    /// One tick at `now_ns`: advances the timeline at the state's speed scaling, records `state`
+    /// in the history, takes `chunk` if one arrived, and says what to do. Allocates nothing.
     pub fn tick(
         &mut self,
         now_ns: u64,
@@ -136,18 +140,23 @@ impl Scheduler {
     ) -> &TickOutput {
         self.out.n_events = 0;
         self.out.infer_request = None;
-        self.history
-            .push(state.host_ns, TcpPose::from_ur(state.tcp_pose));
+        let now = self.clock.tick(now_ns, state.speed_scaling);
+        let anchor = Anchor {
+            pose: TcpPose::from_ur(state.tcp_pose),
+            behind_ns: self.clock.behind_ns_at(state.host_ns),
+        };
+        self.history.push(state.host_ns, anchor);
         self.q_rad = state.q;
         if let Some(chunk) = chunk {
             let verdict = self.offer(chunk, now_ns);
             self.push(verdict);
         }
-        self.advance(now_ns);
-        self.maybe_request(now_ns);
+        self.advance(now);
+        self.maybe_request(now);
         self.out.command = match self.phase {
             Phase::Idle => Command::Hold,
-            Phase::Executing | Phase::Late => Command::Track(self.active()),
+            Phase::Executing | Phase::Late if now.paused() => Command::Stop,
+            Phase::Executing | Phase::Late => Command::Track(self.active(now)),
             Phase::Starved | Phase::Waiting => Command::Stop,
         };
         &self.out
@@ -173,7 +182,7 @@ impl Scheduler {
         match plan_chunk(
             chunk,
             history,
-            now_ns,
+            self.clock.at(now_ns),
             &self.order,
             &self.q_rad,
             &self.cfg,
@@ -201,19 +210,24 @@ impl Scheduler {
         }
     }
 
-    fn active(&self) -> Waypoint {
+    /// The active waypoint, due in CLOCK_MONOTONIC and passed at the scaled velocity.
+    fn active(&self, now: Now) -> Waypoint {
         let mut w = self.current.waypoints()[self.next];
         if self.cfg.mode == Mode::Sync && self.next + 1 == self.window_end {
             // The arm stops after the window: reach its last waypoint at rest.
             w.twist = TcpTwist::default();
         }
+        w.due_ns = now.real_at(w.due_ns);
+        w.twist.linear_m_s *= now.scaling;
+        w.twist.angular_rad_s *= now.scaling;
         w
     }
 
-    fn advance(&mut self, now_ns: u64) {
+    fn advance(&mut self, now: Now) {
+        let now_ns = now.real_ns;
         if matches!(self.phase, Phase::Idle | Phase::Starved | Phase::Waiting) {
             let resumed = self.phase == Phase::Starved;
-            if self.activate(now_ns) && resumed {
+            if self.activate(now) && resumed {
                 let id = self.current.chunk_id;
                 self.event(EventKind::Resumed, Reason::None, id, now_ns, 0.0);
             }
@@ -221,11 +235,11 @@ impl Scheduler {
         }
         let id = self.current.chunk_id;
         if self.phase == Phase::Executing {
-            self.pass_due(self.window_end, now_ns);
+            self.pass_due(self.window_end, now.scaled_ns);
             if self.next < self.window_end {
                 return;
             }
-            if self.activate(now_ns) {
+            if self.activate(now) {
                 return;
             }
             if self.cfg.mode == Mode::Sync {
@@ -236,35 +250,36 @@ impl Scheduler {
             self.phase = Phase::Late;
         }
         // Late: the successor takes over as soon as it is in.
-        if self.activate(now_ns) {
+        if self.activate(now) {
             return;
         }
         let len = self.current.waypoints().len();
-        self.pass_due(len, now_ns);
+        self.pass_due(len, now.scaled_ns);
         if self.next == len {
             self.event(EventKind::Starved, Reason::None, id, now_ns, 0.0);
             self.phase = Phase::Starved;
         }
     }
 
-    /// Moves past the waypoints before `end` that are due at `now_ns`.
-    fn pass_due(&mut self, end: usize, now_ns: u64) {
+    /// Moves past the waypoints before `end` that are due at `scaled_ns` on the timeline.
+    fn pass_due(&mut self, end: usize, scaled_ns: u64) {
         let wps = self.current.waypoints();
-        while self.next < end && wps[self.next].due_ns <= now_ns {
+        while self.next < end && wps[self.next].due_ns <= scaled_ns {
             self.next += 1;
         }
     }
 
     /// Makes the pending plan current, if any; returns whether it has an action to run.
-    fn activate(&mut self, now_ns: u64) -> bool {
+    fn activate(&mut self, now: Now) -> bool {
         let Some(plan) = self.pending.take() else {
             return false;
         };
         self.current = plan;
         let len = self.current.waypoints().len();
+        let now_ns = now.real_ns;
         let first = match self.cfg.mode {
             Mode::Pipelined => {
-                let earliest_ns = now_ns + self.cfg.exec_latency_ns;
+                let earliest_ns = now.scaled_at(now_ns + self.cfg.exec_latency_ns);
                 let wps = self.current.waypoints();
                 wps.iter()
                     .position(|w| w.due_ns >= earliest_ns)
@@ -272,7 +287,7 @@ impl Scheduler {
             }
             Mode::Sync => {
                 // The arm waited at rest: run the chunk from its start, timed from now.
-                self.current.retime(now_ns, self.cfg.action_dt_ns);
+                self.current.retime(now.scaled_ns, self.cfg.action_dt_ns);
                 0
             }
         };
@@ -290,16 +305,17 @@ impl Scheduler {
         false
     }
 
-    fn maybe_request(&mut self, now_ns: u64) {
+    fn maybe_request(&mut self, now: Now) {
         if self.pending.is_some() {
             return;
         }
+        let now_ns = now.real_ns;
         let lead_ns = self.latency.ns() + self.cfg.request_margin_ns;
         let wps = self.current.waypoints();
         let (due, needed_by_ns) = match self.phase {
             // Early enough that the successor is in before the window runs out.
             Phase::Executing => {
-                let needed_by_ns = wps[self.window_end - 1].due_ns;
+                let needed_by_ns = now.real_at(wps[self.window_end - 1].due_ns);
                 let due = self.cfg.mode == Mode::Pipelined
                     && self.requested_for != Some(self.current.chunk_id)
                     && now_ns + lead_ns >= needed_by_ns;
@@ -312,7 +328,7 @@ impl Scheduler {
                     .outstanding
                     .is_none_or(|o| now_ns.saturating_sub(o.sent_ns) > retry_ns);
                 let needed_by_ns = if phase == Phase::Late {
-                    wps[wps.len() - 1].due_ns
+                    now.real_at(wps[wps.len() - 1].due_ns)
                 } else {
                     now_ns
                 };

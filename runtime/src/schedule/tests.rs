@@ -62,6 +62,9 @@ struct Sim {
     events: Vec<ServoEvent>,
     commands: Vec<(u64, Command)>,
     requests: Vec<crate::msg::InferRequest>,
+    /// The producer's answers on their way, with when they arrive.
+    in_flight: Vec<(u64, ActionChunk)>,
+    next_id: u64,
 }
 
 impl Sim {
@@ -76,6 +79,8 @@ impl Sim {
             events: Vec::new(),
             commands: Vec::new(),
             requests: Vec::new(),
+            in_flight: Vec::new(),
+            next_id: 1,
         }
     }
 
@@ -90,28 +95,29 @@ impl Sim {
     }
 
     /// Runs `ticks`, a producer answering each request `latency_ns(chunk id)` later with a chunk
-    /// observed at the request; `silent_after` chunks it stops answering.
+    /// observed at the request; after chunk `silent_after` it stops answering. Answers still on
+    /// their way at the end arrive in the next run.
     fn run_with_producer(
         &mut self,
         ticks: usize,
         latency_ns: impl Fn(u64) -> u64,
         silent_after: u64,
     ) {
-        let mut in_flight: Vec<(u64, ActionChunk)> = Vec::new();
-        let mut next_id = 1;
         for _ in 0..ticks {
-            let ready = in_flight
+            let ready = self
+                .in_flight
                 .iter()
                 .position(|(at, _)| *at <= self.now_ns + PERIOD_NS);
-            let delivery = ready.map(|i| in_flight.remove(i).1);
+            let delivery = ready.map(|i| self.in_flight.remove(i).1);
             let out = self.tick(delivery.as_ref());
             if let Some(req) = out.infer_request
-                && next_id <= silent_after
+                && self.next_id <= silent_after
             {
-                let mut c = chunk(next_id, req.request_ns, STEP);
+                let mut c = chunk(self.next_id, req.request_ns, STEP);
                 c.timing.request_seq = req.seq;
-                in_flight.push((req.request_ns + latency_ns(next_id), c));
-                next_id += 1;
+                let arrives_ns = req.request_ns + latency_ns(self.next_id);
+                self.in_flight.push((arrives_ns, c));
+                self.next_id += 1;
             }
         }
     }
@@ -179,6 +185,98 @@ fn pipelined_executes_exactly_h_e_actions_per_chunk() {
             r.needed_by_ns - r.request_ns <= 180 * MS + PERIOD_NS,
             "{r:?}"
         );
+    }
+}
+
+/// When each action became active, with its chunk's id `[ns]`.
+fn activations(sim: &Sim) -> Vec<(u64, u64)> {
+    let mut at = Vec::new();
+    let mut last = None;
+    for (t, c) in &sim.commands {
+        if let Command::Track(w) = c
+            && last != Some((w.chunk_id, w.action_index))
+        {
+            last = Some((w.chunk_id, w.action_index));
+            at.push((*t, w.chunk_id));
+        }
+    }
+    at
+}
+
+#[test]
+fn at_half_speed_actions_fall_due_half_as_fast_and_the_cadence_holds() {
+    let mut sim = Sim::new(cfg(Mode::Pipelined));
+    sim.state.speed_scaling = 0.5;
+    sim.run_with_producer(5_000, |_| 150 * MS, u64::MAX);
+    let executed = sim.executed();
+    let last = *executed.keys().last().unwrap();
+    assert!(executed.len() >= 10, "only {} chunks ran", executed.len());
+    for (id, idx) in executed.iter().filter(|(id, _)| **id != last) {
+        assert_eq!(idx.len(), 4, "chunk {id} ran {idx:?}");
+    }
+    let kinds = sim.kinds();
+    for kind in [EventKind::Late, EventKind::Starved, EventKind::Rejected] {
+        assert_eq!(count(&kinds, kind), 0, "{kind:?}");
+    }
+    // Inside a chunk each action lasts 2 dt of real time (a successor starts on its own grid).
+    let at = activations(&sim);
+    // (A chunk's first action runs only from the exec latency on: its length is left out.)
+    for w in at.windows(3).filter(|w| w[0].1 == w[2].1) {
+        assert!(w[2].0.abs_diff(w[1].0 + 2 * DT_NS) <= PERIOD_NS, "{at:?}");
+    }
+    // The command passes each waypoint at half the chunk's velocity, due within 2 dt.
+    for (t, c) in sim.commands.iter().skip(500) {
+        let Command::Track(w) = c else {
+            panic!("not tracking at {t}: {c:?}")
+        };
+        assert!(w.due_ns > *t && w.due_ns <= t + 2 * DT_NS, "{w:?} at {t}");
+        let v = w.twist.linear_m_s;
+        assert!(
+            (v.x - 0.01).abs() < 1e-9 && (v.z + 0.005).abs() < 1e-9,
+            "{v:?}"
+        );
+    }
+    // Requests still lead by the real latency estimate plus the margin.
+    for r in sim.requests.iter().skip(1) {
+        let lead = r.needed_by_ns - r.request_ns;
+        assert!(lead.abs_diff(180 * MS) <= PERIOD_NS, "{r:?}");
+    }
+}
+
+#[test]
+fn a_paused_robot_stops_the_timeline_and_nothing_runs_late() {
+    let mut sim = Sim::new(cfg(Mode::Pipelined));
+    sim.run_with_producer(1_000, |_| 150 * MS, u64::MAX);
+    let Command::Track(before) = sim.commands.last().unwrap().1 else {
+        panic!("not tracking")
+    };
+    // Speed slider at zero for 2 s: four times a window, eight times the oldest observation age.
+    sim.state.speed_scaling = 0.0;
+    let paused_from = sim.commands.len();
+    sim.run_with_producer(1_000, |_| 150 * MS, u64::MAX);
+    assert!(
+        sim.commands[paused_from..]
+            .iter()
+            .all(|(_, c)| *c == Command::Stop)
+    );
+    sim.state.speed_scaling = 1.0;
+    let out = sim.tick(None);
+    let Command::Track(after) = out.command else {
+        panic!("not tracking after the pause: {:?}", out.command)
+    };
+    // The tick that resumed may pass one due waypoint; a running timeline would have passed 20.
+    assert_eq!(
+        after.chunk_id, before.chunk_id,
+        "the pause moved the timeline"
+    );
+    assert!(
+        after.action_index - before.action_index <= 1,
+        "{before:?} -> {after:?}"
+    );
+    sim.run_with_producer(1_000, |_| 150 * MS, u64::MAX);
+    let kinds = sim.kinds();
+    for kind in [EventKind::Late, EventKind::Starved, EventKind::Rejected] {
+        assert_eq!(count(&kinds, kind), 0, "{kind:?}");
     }
 }
 
@@ -473,8 +571,8 @@ fn waypoints_compose_deltas_from_the_pose_at_t_obs() {
         position_m: DVec3::new(x, -0.5, 0.3),
         orientation: q0,
     };
-    history.push(0, at(0.0));
-    history.push(10 * MS, at(0.1));
+    history.push(0, at(0.0).into());
+    history.push(10 * MS, at(0.1).into());
     let mut ch = chunk(1, 5 * MS, [0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.04]);
     ch.actions[0] = [0.01, 0.0, 0.02, 0.0, 0.0, 0.1, 0.04];
     ch.actions[1] = [0.0, 0.01, 0.0, 0.1, 0.0, 0.0, 0.05];
@@ -484,7 +582,7 @@ fn waypoints_compose_deltas_from_the_pose_at_t_obs() {
         plan_chunk(
             &ch,
             &history,
-            10 * MS,
+            Now::full_speed(10 * MS),
             &ChunkOrder::default(),
             &[0.0; 6],
             &c,
@@ -530,14 +628,14 @@ fn joint_space_checks_refuse_joint_limits_singularities_and_the_unreachable() {
     let kin = c.kinematics;
     let verdict = |c: &ScheduleConfig, q: [f64; 6], action: [f64; 7]| {
         let mut history = StateHistory::new(16, PERIOD_NS);
-        history.push(0, kin.forward(&q));
-        history.push(10 * MS, kin.forward(&q));
+        history.push(0, kin.forward(&q).into());
+        history.push(10 * MS, kin.forward(&q).into());
         let ch = chunk(1, 5 * MS, action);
         let mut plan = Plan::default();
         plan_chunk(
             &ch,
             &history,
-            10 * MS,
+            Now::full_speed(10 * MS),
             &ChunkOrder::default(),
             &q,
             c,
@@ -568,13 +666,13 @@ fn joint_space_checks_refuse_joint_limits_singularities_and_the_unreachable() {
         position_m: DVec3::new(1.5, 0.0, 0.3),
         orientation: DQuat::from_rotation_x(std::f64::consts::PI),
     };
-    history.push(0, far);
-    history.push(10 * MS, far);
+    history.push(0, far.into());
+    history.push(10 * MS, far.into());
     let mut plan = Plan::default();
     let r = plan_chunk(
         &chunk(1, 5 * MS, hold),
         &history,
-        10 * MS,
+        Now::full_speed(10 * MS),
         &ChunkOrder::default(),
         &good,
         &c,

@@ -122,7 +122,9 @@ mod tests {
     use flowrt_models::weights;
     use flowrt_runtime::motion::TcpPose;
     use flowrt_runtime::msg::{ActionChunk, CONTRACT_VERSION};
-    use flowrt_runtime::schedule::{ChunkOrder, Plan, ScheduleConfig, StateHistory, plan_chunk};
+    use flowrt_runtime::schedule::{
+        ChunkOrder, Now, Plan, ScheduleConfig, StateHistory, plan_chunk,
+    };
 
     /// The action map of the default deployment, as the policy builds it.
     fn action_map(cfg: &Config) -> MinMax {
@@ -166,11 +168,11 @@ mod tests {
         let mut history = StateHistory::new(8, sc.period_ns);
         let (p, r) = (cfg.world.home_tcp_m, cfg.world.home_rotation_vector_rad);
         let pose = [p[0], p[1], p[2], r[0], r[1], r[2]];
-        history.push(chunk.t_obs_ns, TcpPose::from_ur(pose));
+        history.push(chunk.t_obs_ns, TcpPose::from_ur(pose).into());
         plan_chunk(
             &chunk,
             &history,
-            chunk.t_obs_ns,
+            Now::full_speed(chunk.t_obs_ns),
             &ChunkOrder::default(),
             &[0.0; 6],
             &sc,

@@ -22,7 +22,7 @@
 //! let pose = [0.1, -0.5, 0.3, 0.0, 3.1, 0.0];
 //! let mut tick = ServoTick::new(&cfg, TcpPose::from_ur(pose), 0.0).unwrap();
 //! let sample = RobotSample {
-//!     actual_tcp_pose: pose, robot_mode: 7, safety_mode: 1, runtime_state: 2,
+//!     actual_tcp_pose: pose, robot_mode: 7, safety_mode: 1, runtime_state: 2, speed_scaling: 1.0,
 //!     ..RobotSample::default()
 //! };
 //! let input = TickInput { now_ns: 1_000_000_000, sample: &sample, sample_host_ns: 999_000_000,

@@ -368,14 +368,7 @@ mod tests {
         let cfg = Config::embedded();
         assert_eq!(cfg.servo.period_ns(), PERIOD_NS);
         let mut tick = ServoTick::new(&cfg, TcpPose::from_ur(HOME), 0.0).unwrap();
-        let mut sample = RobotSample {
-            actual_tcp_pose: HOME,
-            robot_mode: 7,
-            safety_mode: 1,
-            runtime_state: 2,
-            safety_status_bits: 1,
-            ..RobotSample::default()
-        };
+        let mut sample = running_at_home();
         let mut now_ns = 1_000_000_000;
         let mut in_flight: Vec<(u64, ActionChunk)> = Vec::new();
         // (chunk, action index) -> the waypoint, composed from the pose at t_obs, and when due
@@ -454,7 +447,7 @@ mod tests {
         assert!(rotation < 1e-4, "missed a waypoint by {rotation} rad");
     }
 
-    /// A running controller's sample with the arm at `HOME`.
+    /// A running controller's sample with the arm at `HOME`, at full speed.
     fn running_at_home() -> RobotSample {
         RobotSample {
             actual_tcp_pose: HOME,
@@ -462,6 +455,7 @@ mod tests {
             safety_mode: 1,
             runtime_state: 2,
             safety_status_bits: 1,
+            speed_scaling: 1.0,
             ..RobotSample::default()
         }
     }

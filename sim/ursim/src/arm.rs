@@ -63,6 +63,9 @@ pub struct Arm {
     target_q_rad: [f64; 6],
     tcp: [f64; 6],
     tcp_speed: [f64; 6],
+    /// The controller's speed scaling (slider and Reduced mode): servo motion runs on a clock
+    /// this much slower.
+    speed_scaling: f64,
 }
 
 impl Arm {
@@ -84,7 +87,13 @@ impl Arm {
             target_q_rad: q_rad,
             tcp,
             tcp_speed: [0.0; 6],
+            speed_scaling: 1.0,
         }
+    }
+
+    /// Servo motion from now on runs at `scaling` (0..=1) of real time.
+    pub fn set_speed_scaling(&mut self, scaling: f64) {
+        self.speed_scaling = scaling.clamp(0.0, 1.0);
     }
 
     pub fn q_rad(&self) -> [f64; 6] {
@@ -129,7 +138,9 @@ impl Arm {
     /// One period of `servoj(q, t = dt, lookahead_time, gain)`. The target is low-passed with the
     /// lookahead time; the joints follow it with a time constant that shrinks as the gain grows
     /// (lookahead 0.1 s, gain 300: 0.1 s), within the speed and acceleration limits. A target beyond
-    /// the joint limits or outside the workspace is refused.
+    /// the joint limits or outside the workspace is refused. Below full speed scaling all of it
+    /// runs on the controller's slowed clock, as servoj does under the speed slider: the arm
+    /// follows a target that moves at full speed with a lag that grows as the scaling falls.
     pub fn servo_step(
         &mut self,
         q_cmd_rad: &[f64; 6],
@@ -155,12 +166,13 @@ impl Arm {
         }
         let lookahead_s = lookahead_time_s.clamp(0.03, 0.2);
         let gain = gain.clamp(100.0, 2000.0);
-        let smoothing = (dt_s / lookahead_s).min(1.0);
+        let scaled_dt_s = dt_s * self.speed_scaling;
+        let smoothing = (scaled_dt_s / lookahead_s).min(1.0);
         let tau_s = (lookahead_s * 300.0 / gain).max(dt_s);
         let mut qd = [0.0; 6];
         for j in 0..6 {
             self.target_q_rad[j] += (q_cmd_rad[j] - self.target_q_rad[j]) * smoothing;
-            qd[j] = (self.target_q_rad[j] - self.q_rad[j]) / tau_s;
+            qd[j] = (self.target_q_rad[j] - self.q_rad[j]) / tau_s * self.speed_scaling;
         }
         self.move_with(qd, dt_s);
         Ok(())
@@ -193,12 +205,15 @@ impl Arm {
         self.integrate(qd, dt_s);
     }
 
+    /// Heads for `qd_want` within the acceleration limit and the speed limit at the speed
+    /// scaling (slowing down is never scaled: a paused arm still stops).
     fn move_with(&mut self, qd_want: [f64; 6], dt_s: f64) {
         let dv = self.limits.qdd_max_rad_s2 * dt_s;
+        let qd_max = self.limits.qd_max_rad_s * self.speed_scaling;
         let mut qd = [0.0; 6];
         for j in 0..6 {
             let v = qd_want[j].clamp(self.qd_rad_s[j] - dv, self.qd_rad_s[j] + dv);
-            qd[j] = v.clamp(-self.limits.qd_max_rad_s, self.limits.qd_max_rad_s);
+            qd[j] = v.clamp(-qd_max, qd_max);
         }
         self.integrate(qd, dt_s);
     }
@@ -248,6 +263,27 @@ mod tests {
             assert!(a.qd_rad_s().iter().all(|v| v.abs() <= PI + 1e-12));
         }
         assert!((a.q_rad()[0] - target[0]).abs() < 1e-6, "{:?}", a.q_rad());
+    }
+
+    #[test]
+    fn at_half_speed_scaling_the_arm_moves_half_as_far_toward_its_target() {
+        let mut target = START;
+        target[0] += 0.3;
+        let moved = |scaling: f64| {
+            let mut a = arm();
+            a.set_speed_scaling(scaling);
+            for _ in 0..50 {
+                a.servo_step(&target, 0.1, 300.0, 0.002).unwrap();
+            }
+            assert!(a.qd_rad_s()[0] <= PI * scaling + 1e-12);
+            a.q_rad()[0] - START[0]
+        };
+        let (full, half) = (moved(1.0), moved(0.5));
+        assert!(full > 0.01, "{full}");
+        // Early on, the motion grows as the square of the time passed: a quarter at half speed.
+        let ratio = half / full;
+        assert!((0.2..0.3).contains(&ratio), "{half} / {full} = {ratio}");
+        assert_eq!(moved(0.0), 0.0, "paused");
     }
 
     #[test]

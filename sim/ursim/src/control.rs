@@ -3,7 +3,8 @@
 //! Commands: `protective-stop`, `estop`, `estop-release`, `delay MS [JITTER_MS]`, `drop N`,
 //! `freeze on|off`, `garbage on|off` (framed packages of no recipe instead of data), `close`,
 //! `refuse on|off`, `jog DQ0 .. DQ5` (rad, with no program running, as
-//! from the pendant), `counters`, `state`.
+//! from the pendant), `speed-slider FRACTION` (0..=1, the pendant's slider), `reduced on|off`
+//! (Reduced mode), `counters`, `state`.
 
 use super::line_server::{self, After};
 use super::state::Sim;
@@ -101,6 +102,18 @@ pub fn command(sim: &Sim, line: &str) -> String {
                 _ => Err("error: expected six finite joint offsets in rad".into()),
             }
         }
+        Some("speed-slider") => match words.next().and_then(|f| f.parse::<f64>().ok()) {
+            Some(f) => sim
+                .controller()
+                .set_speed_slider(f)
+                .map(|()| "ok".into())
+                .map_err(|e| format!("error: {e}")),
+            None => Err("error: expected a fraction of full speed in 0..=1".into()),
+        },
+        Some("reduced") => on_off(words.next()).map(|on| {
+            sim.controller().set_reduced(on);
+            "ok".into()
+        }),
         Some("counters") => {
             let c = &sim.counters;
             Ok(format!(
@@ -115,17 +128,18 @@ pub fn command(sim: &Sim, line: &str) -> String {
         Some("state") => {
             let s = sim.controller().snapshot();
             Ok(format!(
-                "ok time_s={} robot_mode={} safety_mode={} runtime_state={} q={:?} tcp={:?}",
+                "ok time_s={} robot_mode={} safety_mode={} runtime_state={} speed_scaling={} q={:?} tcp={:?}",
                 s.time_s,
                 s.robot_mode.word(),
                 s.safety_mode.word(),
                 s.runtime_state.word(),
+                s.speed_scaling,
                 s.q_rad,
                 s.tcp_pose
             ))
         }
         other => Err(format!(
-            "error: unknown command {other:?}; try protective-stop, estop, estop-release, delay, drop, freeze, garbage, close, refuse, jog, counters, state"
+            "error: unknown command {other:?}; try protective-stop, estop, estop-release, delay, drop, freeze, garbage, close, refuse, jog, speed-slider, reduced, counters, state"
         )),
     };
     result.unwrap_or_else(|e| e)

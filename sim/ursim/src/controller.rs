@@ -8,7 +8,8 @@ use flowrt_runtime::robot_program::{REG_IN_GRIPPER_M, REG_OUT_GRIPPER_M};
 use flowrt_runtime::rtde::ControllerVersion;
 use flowrt_runtime::rtde::modes::{
     ROBOT_BIT_POWER_ON, ROBOT_BIT_PROGRAM_RUNNING, RobotMode, RuntimeState,
-    SAFETY_BIT_EMERGENCY_STOPPED, SAFETY_BIT_NORMAL, SAFETY_BIT_PROTECTIVE_STOPPED, SafetyMode,
+    SAFETY_BIT_EMERGENCY_STOPPED, SAFETY_BIT_NORMAL, SAFETY_BIT_PROTECTIVE_STOPPED,
+    SAFETY_BIT_REDUCED, SafetyMode,
 };
 use flowrt_runtime::{kinematics::UrModel, motion::TcpPose};
 
@@ -30,6 +31,13 @@ pub struct ControllerConfig {
     pub unlock_delay_s: f64,
     pub gripper_speed_m_s: f64,
     pub gripper_max_m: f64,
+    /// The speed slider at start (`target_speed_fraction`, 0..=1).
+    pub speed_slider: f64,
+    /// Start in Reduced mode.
+    pub start_reduced: bool,
+    /// The speed scaling Reduced mode applies on top of the slider: a fixed stand-in for the
+    /// controller's Reduced limits, which slow a motion only as far as they require.
+    pub reduced_speed_fraction: f64,
 }
 
 /// One period's outputs, copied out under the lock and encoded outside it.
@@ -47,6 +55,10 @@ pub struct Snapshot {
     pub runtime_state: RuntimeState,
     pub robot_status_bits: u32,
     pub safety_status_bits: u32,
+    /// The slider (`target_speed_fraction`).
+    pub target_speed_fraction: f64,
+    /// What motion runs at: the slider, times Reduced mode's fraction (`speed_scaling`).
+    pub speed_scaling: f64,
     pub regs: Registers,
 }
 
@@ -62,6 +74,8 @@ pub struct Controller {
     arm: Arm,
     regs: Registers,
     gripper_width_m: f64,
+    speed_slider: f64,
+    reduced: bool,
 }
 
 impl Controller {
@@ -84,6 +98,8 @@ impl Controller {
             arm,
             regs: Registers::default(),
             gripper_width_m: 0.0,
+            speed_slider: cfg.speed_slider.clamp(0.0, 1.0),
+            reduced: cfg.start_reduced,
             cfg,
         }
     }
@@ -99,6 +115,7 @@ impl Controller {
     /// Advances one period.
     pub fn step(&mut self) {
         self.tick += 1;
+        self.arm.set_speed_scaling(self.speed_scaling());
         let target =
             self.regs.input_double[REG_IN_GRIPPER_M as usize].clamp(0.0, self.cfg.gripper_max_m);
         let max_step = self.cfg.gripper_speed_m_s * self.period_s;
@@ -117,6 +134,38 @@ impl Controller {
         &mut self.regs
     }
 
+    /// The pendant's speed slider (or RTDE's `speed_slider_fraction`), 0..=1.
+    pub fn set_speed_slider(&mut self, fraction: f64) -> Result<(), String> {
+        if !(0.0..=1.0).contains(&fraction) {
+            return Err(format!("speed slider {fraction} is outside 0..=1"));
+        }
+        self.speed_slider = fraction;
+        Ok(())
+    }
+
+    /// Enters or leaves Reduced mode (a safety input or a trigger plane, on the real arm).
+    pub fn set_reduced(&mut self, on: bool) {
+        self.reduced = on;
+    }
+
+    /// The fraction of full speed that motion runs at now.
+    pub fn speed_scaling(&self) -> f64 {
+        let reduced = if self.reduced {
+            self.cfg.reduced_speed_fraction
+        } else {
+            1.0
+        };
+        self.speed_slider * reduced
+    }
+
+    /// The safety mode as reported: Normal reads REDUCED while Reduced mode is on.
+    fn reported_safety_mode(&self) -> SafetyMode {
+        match self.safety_mode {
+            SafetyMode::Normal if self.reduced => SafetyMode::Reduced,
+            mode => mode,
+        }
+    }
+
     pub fn snapshot(&self) -> Snapshot {
         let mut robot_status_bits = 0;
         if matches!(
@@ -128,8 +177,10 @@ impl Controller {
         if self.program.is_some() {
             robot_status_bits |= ROBOT_BIT_PROGRAM_RUNNING;
         }
-        let safety_status_bits = match self.safety_mode {
+        let safety_mode = self.reported_safety_mode();
+        let safety_status_bits = match safety_mode {
             SafetyMode::Normal => SAFETY_BIT_NORMAL,
+            SafetyMode::Reduced => SAFETY_BIT_REDUCED,
             SafetyMode::ProtectiveStop => SAFETY_BIT_PROTECTIVE_STOPPED,
             SafetyMode::SystemEmergencyStop | SafetyMode::RobotEmergencyStop => {
                 SAFETY_BIT_EMERGENCY_STOPPED
@@ -145,10 +196,12 @@ impl Controller {
             tcp_speed: self.arm.tcp_speed(),
             target_tcp_pose: self.arm.target_tcp_pose(),
             robot_mode: self.robot_mode,
-            safety_mode: self.safety_mode,
+            safety_mode,
             runtime_state: self.runtime_state(),
             robot_status_bits,
             safety_status_bits,
+            target_speed_fraction: self.speed_slider,
+            speed_scaling: self.speed_scaling(),
             regs: self.regs,
         }
     }
@@ -288,8 +341,8 @@ impl Controller {
                 }
             }
             "robotmode" => format!("Robotmode: {}", self.robot_mode.word()),
-            "safetymode" => format!("Safetymode: {}", self.safety_mode.word()),
-            "safetystatus" => format!("Safetystatus: {}", self.safety_mode.word()),
+            "safetymode" => format!("Safetymode: {}", self.reported_safety_mode().word()),
+            "safetystatus" => format!("Safetystatus: {}", self.reported_safety_mode().word()),
             "running" => format!("Program running: {}", self.program.is_some()),
             "programState" => {
                 let name = if self.program_loaded {
@@ -343,6 +396,9 @@ pub(crate) fn test_config() -> ControllerConfig {
         unlock_delay_s: 0.1,
         gripper_speed_m_s: 0.1,
         gripper_max_m: 0.085,
+        speed_slider: 1.0,
+        start_reduced: false,
+        reduced_speed_fraction: 0.5,
     }
 }
 
@@ -415,6 +471,33 @@ mod tests {
         assert_eq!(c.dashboard("brake release"), "Brake releasing");
         assert_eq!(c.dashboard("robotmode"), "Robotmode: RUNNING");
         assert!(!c.release_emergency_stop(), "nothing left to release");
+    }
+
+    #[test]
+    fn the_slider_and_reduced_mode_scale_the_speed_and_are_reported() {
+        let mut c = Controller::new(ControllerConfig {
+            start_mode: RobotMode::Running,
+            ..test_config()
+        });
+        assert_eq!(
+            c.set_speed_slider(1.5).unwrap_err(),
+            "speed slider 1.5 is outside 0..=1"
+        );
+        c.set_speed_slider(0.8).unwrap();
+        c.set_reduced(true);
+        let s = c.snapshot();
+        assert_eq!((s.target_speed_fraction, s.speed_scaling), (0.8, 0.4));
+        assert_eq!(
+            (s.safety_mode, s.safety_status_bits),
+            (SafetyMode::Reduced, SAFETY_BIT_REDUCED)
+        );
+        assert_eq!(c.dashboard("safetymode"), "Safetymode: REDUCED");
+        // Reduced mode allows motion; a protective stop in it reads as one.
+        assert!(c.start_program().is_ok());
+        c.inject_protective_stop();
+        assert_eq!(c.snapshot().safety_mode, SafetyMode::ProtectiveStop);
+        c.set_reduced(false);
+        assert_eq!(c.snapshot().speed_scaling, 0.8);
     }
 
     #[test]

@@ -72,6 +72,12 @@ struct Cli {
     /// Start emergency stopped.
     #[arg(long)]
     estop: bool,
+    /// The speed slider at start, 0..=1 (default: ursim.speed_slider, 1).
+    #[arg(long)]
+    speed_slider: Option<f64>,
+    /// Start in Reduced mode.
+    #[arg(long)]
+    reduced: bool,
     /// Added delay of every RTDE package, ms.
     #[arg(long, default_value_t = 0.0)]
     delay_ms: f64,
@@ -229,7 +235,16 @@ fn run(process: &mut Process, cli: Cli) -> Result<Summary> {
         unlock_delay_s: cli.unlock_delay_s.unwrap_or(ursim.unlock_delay_s),
         gripper_speed_m_s: ursim.gripper_speed_m_s,
         gripper_max_m: config.servo.gripper_max_m,
+        speed_slider: cli.speed_slider.unwrap_or(ursim.speed_slider),
+        start_reduced: cli.reduced,
+        reduced_speed_fraction: ursim.reduced_speed_fraction,
     };
+    if !(0.0..=1.0).contains(&cfg.speed_slider) {
+        bail!(
+            "--speed-slider {}: expected a fraction of full speed in 0..=1",
+            cfg.speed_slider
+        );
+    }
     let faults = Faults {
         delay: millis(cli.delay_ms, "--delay-ms")?,
         jitter: millis(cli.jitter_ms, "--jitter-ms")?,

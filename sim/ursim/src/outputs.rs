@@ -20,6 +20,7 @@ pub enum Source {
     RobotStatusBits,
     SafetyStatusBits,
     SpeedScaling,
+    TargetSpeedFraction,
     Register {
         input: bool,
         reg: Register,
@@ -45,7 +46,8 @@ impl Source {
             "runtime_state" => Source::RuntimeState,
             "robot_status_bits" => Source::RobotStatusBits,
             "safety_status_bits" => Source::SafetyStatusBits,
-            "speed_scaling" | "target_speed_fraction" => Source::SpeedScaling,
+            "speed_scaling" => Source::SpeedScaling,
+            "target_speed_fraction" => Source::TargetSpeedFraction,
             _ => match parse_register(name) {
                 Some((input, reg)) => Source::Register { input, reg },
                 None => Source::Zero(ty),
@@ -68,7 +70,8 @@ impl Source {
             Source::RuntimeState => Value::Uint32(s.runtime_state.code()),
             Source::RobotStatusBits => Value::Uint32(s.robot_status_bits),
             Source::SafetyStatusBits => Value::Uint32(s.safety_status_bits),
-            Source::SpeedScaling => Value::Double(1.0),
+            Source::SpeedScaling => Value::Double(s.speed_scaling),
+            Source::TargetSpeedFraction => Value::Double(s.target_speed_fraction),
             Source::Register { input, reg } => s.regs.read(input, reg),
             Source::Zero(ty) => zero(ty),
         }
