@@ -430,6 +430,17 @@ impl ArmWatch {
         }
     }
 
+    /// The longest gap between two polls that end between host times `from_ns` and `to_ns`: how
+    /// late this test may see the arm come to rest `[ns]`.
+    pub fn max_poll_gap_ns(&self, from_ns: u64, to_ns: u64) -> u64 {
+        let s = self.samples.lock().unwrap();
+        s.windows(2)
+            .filter(|w| w[1].host_ns >= from_ns && w[0].host_ns <= to_ns)
+            .map(|w| w[1].host_ns - w[0].host_ns)
+            .max()
+            .unwrap_or(0)
+    }
+
     /// The largest TCP speed the controller showed between host times `from_ns` and `to_ns` `[m/s]`.
     pub fn max_speed(&self, from_ns: u64, to_ns: u64) -> f64 {
         self.speeds()

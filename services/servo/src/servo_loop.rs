@@ -207,8 +207,10 @@ pub(super) fn run(
             link_up: link.up(),
             chunk: chunk.as_ref(),
         });
-        // write: a refused or dropped command is superseded by the next tick's.
-        if link.up() {
+        // write: a refused or dropped command is superseded by the next tick's. A link that
+        // fell silent may still carry commands: its Stop goes out before the reconnect drops
+        // it, so the program brakes now rather than one program watchdog later.
+        if link.up() || out.command.mode == ServoMode::Stop {
             let _ = client.send(&out.command);
         }
         ports.outbox.push(Outbound::State(out.state));
@@ -228,7 +230,9 @@ pub(super) fn run(
             thread_allocations() - allocations_before
         };
         recorder.push(Record::Tick(TickTiming {
-            deadline_ns: t.deadline_ns,
+            // The deadline slept until, not the last one the overrun skipped: the wake-up
+            // latency then says how late the thread really ran.
+            deadline_ns: t.deadline_ns - t.missed * period_ns,
             woke_ns: t.woke_ns,
             done_ns: now_ns(),
             missed: t.missed,

@@ -10,6 +10,7 @@
 use std::time::Duration;
 
 use flowrt_runtime::msg::{EventKind, Reason};
+use flowrt_runtime::robot_program::ServoCommand;
 use flowrt_runtime::time::now_ns;
 use flowrt_tests::fault::{
     ArmWatch, Reaction, assert_held_after, faulted, first_after, moving_rig, one_at_a_time,
@@ -50,8 +51,9 @@ fn detection_budget_ns(rig: &Rig, detection: Detection) -> u64 {
     }
 }
 
-/// The servo's worst wake-up lateness this run `[ns]` (its summary, written at exit): what this
-/// VM's scheduling adds to any budget, reported beside it rather than hidden in a constant.
+/// The servo's worst wake-up lateness this run `[ns]` (its summary, written at exit, counts a
+/// tick that overran periods from the deadline it slept until): what this VM's scheduling adds
+/// to any budget, measured rather than hidden in a constant.
 fn worst_wake_up_ns(rig: &Rig) -> u64 {
     let text = std::fs::read_to_string(&rig.summary).expect("the servo's summary");
     let v: serde_json::Value = serde_json::from_str(&text).expect("the summary is JSON");
@@ -115,23 +117,76 @@ fn stops_then_resumes(
     let budget_ns = detection_budget_ns(rig, detection);
     let detected_ns = fault_ns.saturating_sub(injected);
     let wake_ns = worst_wake_up_ns(rig);
+    // The silence starts at the last package the servo received (robot/state keeps its receive
+    // time while the link is down), which the simulator's send queue may deliver after the
+    // injection's answer; a closed socket is noticed from the injection on.
+    let last_rx_ns = rig
+        .states
+        .iter()
+        .map(|p| p.state.host_ns)
+        .filter(|&h| h <= fault_ns)
+        .max()
+        .expect("a state before the fault");
+    let from_ns = match detection {
+        Detection::AfterWatchdog => last_rx_ns,
+        Detection::AtOnce => injected,
+    };
+    // At rest once the program stops the joints at its stopj deceleration, after the servo's
+    // Stop or, with no link to carry it, the program's own watchdog (`servo.watchdog_ms`).
+    let s = &rig.config.servo;
+    let qd_max = rig
+        .states
+        .iter()
+        .filter(|p| p.state.host_ns == last_rx_ns)
+        .flat_map(|p| p.state.qd)
+        .fold(0.0f64, |m, v| m.max(v.abs()));
+    let braking_ns = (qd_max / ServoCommand::default().stop_decel_rad_s2 * 1e9) as u64;
+    let rest_budget_ns = (s.watchdog_ms * 1e6) as u64 + 2 * s.period_ns() + braking_ns;
+    let rest_from_ns = injected.max(last_rx_ns);
+    let at_rest_ns = rest_ns.saturating_sub(rest_from_ns);
+    let poll_gap_ns = watch.max_poll_gap_ns(rest_from_ns, rest_ns);
+    let ms = |ns: u64| ns as f64 * 1e-6;
     println!(
-        "detected after {:.1} ms; budget {:.1} ms; worst servo wake-up this run {:.1} ms",
-        detected_ns as f64 * 1e-6,
-        budget_ns as f64 * 1e-6,
-        wake_ns as f64 * 1e-6
+        "detected {:.1} ms after the silence began (budget {:.1} ms), {:.1} ms after the injection; \
+         at rest after {:.1} ms (budget {:.1} ms, braking {:.1} ms); worst servo wake-up {:.1} ms, \
+         longest poll gap {:.1} ms",
+        ms(fault_ns.saturating_sub(from_ns)),
+        ms(budget_ns),
+        ms(detected_ns),
+        ms(at_rest_ns),
+        ms(rest_budget_ns),
+        ms(braking_ns),
+        ms(wake_ns),
+        ms(poll_gap_ns),
     );
-    // Reported beside its budget, not asserted: here it overran by up to 3 ms (56.8 against 54)
-    // where the simulator's send queue and the servo's wake-up add to the silence, and the
-    // servo's summary caps its wake-up maximum at one period, so it cannot serve as the
-    // allowance. The fault itself, the stop and the resume are asserted above.
+    // What this VM's scheduling adds is measured, not a constant: the servo's worst wake-up
+    // (a late tick notices late), and for the rest, how late this test's polls of the
+    // controller came (the first poll at rest can come that much after the stop, and the
+    // speed is measured between two polls).
+    assert!(
+        fault_ns.saturating_sub(from_ns) <= budget_ns + wake_ns,
+        "LinkLost {:.1} ms after the silence began: budget {:.1} ms + worst wake-up {:.1} ms",
+        ms(fault_ns.saturating_sub(from_ns)),
+        ms(budget_ns),
+        ms(wake_ns)
+    );
+    assert!(
+        at_rest_ns <= rest_budget_ns + wake_ns + 2 * poll_gap_ns,
+        "at rest {:.1} ms after the fault began: budget {:.1} ms + worst wake-up {:.1} ms + 2 x \
+         poll gap {:.1} ms",
+        ms(at_rest_ns),
+        ms(rest_budget_ns),
+        ms(wake_ns),
+        ms(poll_gap_ns)
+    );
     reaction
         .measured(t0, fault_ns.max(rest_ns))
-        .budget(budget_ns)
+        .budget(rest_budget_ns)
         .detail(format!(
-            "LinkLost after {:.0} ms, at rest after {:.0} ms",
-            detected_ns as f64 * 1e-6,
-            rest_ns.saturating_sub(t0) as f64 * 1e-6
+            "LinkLost after {:.0} ms (budget {:.0} ms from the silence), at rest after {:.0} ms",
+            ms(detected_ns),
+            ms(budget_ns),
+            ms(rest_ns.saturating_sub(t0))
         ))
         .append();
 }
@@ -205,7 +260,7 @@ fn dropped_packages_ride_through_below_the_watchdog_and_stop_the_arm_above_it() 
             "RTDE packages dropped (all, until healed)",
             "faults/link.rs: dropped_packages_ride_through_below_the_watchdog_and_stop_the_arm_above_it",
         )
-        .expected("Fault(LinkLost) after servo.watchdog_ms (50 ms, shipped) of silence; arm stopped by the program watchdog"),
+        .expected("Fault(LinkLost) after servo.watchdog_ms (50 ms, shipped) of silence; the arm braked by the Stop the servo sends on the silent link"),
     );
 }
 
@@ -225,7 +280,7 @@ fn a_frozen_stream_stops_the_arm_and_motion_resumes_after_the_thaw() {
             "RTDE stream frozen",
             "faults/link.rs: a_frozen_stream_stops_the_arm_and_motion_resumes_after_the_thaw",
         )
-        .expected("Fault(LinkLost) after servo.watchdog_ms (50 ms, shipped) of silence; arm stopped by the program watchdog"),
+        .expected("Fault(LinkLost) after servo.watchdog_ms (50 ms, shipped) of silence; the arm braked by the Stop the servo sends on the silent link"),
     );
 }
 
