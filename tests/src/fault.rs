@@ -605,6 +605,21 @@ pub fn faulted(
     (at, watch.at_rest_after(t0_ns, Duration::from_secs(5)))
 }
 
+/// How long the robot program's `stopj` takes to stop the joints moving as in the newest state
+/// received at or before `t_ns` (its deceleration, `ServoCommand::stop_decel_rad_s2`) `[ns]`.
+pub fn stopj_braking_ns(o: &Observer, t_ns: u64) -> u64 {
+    let state = o
+        .states
+        .iter()
+        .filter(|p| p.state.host_ns <= t_ns)
+        .max_by_key(|p| p.state.host_ns)
+        .expect("a state before the stop")
+        .state;
+    let qd_max = state.qd.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+    let decel = flowrt_runtime::robot_program::ServoCommand::default().stop_decel_rad_s2;
+    (qd_max / decel * 1e9) as u64
+}
+
 /// Asserts that a (re)started servo, from its `Ready` at `ready_ns`, publishes state and holds
 /// where the arm stands: no action executed, the target within 1 mm of the measured pose. Returns
 /// those states.

@@ -10,11 +10,10 @@
 use std::time::Duration;
 
 use flowrt_runtime::msg::{EventKind, Reason};
-use flowrt_runtime::robot_program::ServoCommand;
 use flowrt_runtime::time::now_ns;
 use flowrt_tests::fault::{
     ArmWatch, Reaction, assert_held_after, faulted, first_after, moving_rig, one_at_a_time,
-    resumes_after,
+    resumes_after, stopj_braking_ns,
 };
 use flowrt_tests::servo::{Producer, Rig};
 
@@ -134,13 +133,7 @@ fn stops_then_resumes(
     // At rest once the program stops the joints at its stopj deceleration, after the servo's
     // Stop or, with no link to carry it, the program's own watchdog (`servo.watchdog_ms`).
     let s = &rig.config.servo;
-    let qd_max = rig
-        .states
-        .iter()
-        .filter(|p| p.state.host_ns == last_rx_ns)
-        .flat_map(|p| p.state.qd)
-        .fold(0.0f64, |m, v| m.max(v.abs()));
-    let braking_ns = (qd_max / ServoCommand::default().stop_decel_rad_s2 * 1e9) as u64;
+    let braking_ns = stopj_braking_ns(rig, last_rx_ns);
     let rest_budget_ns = (s.watchdog_ms * 1e6) as u64 + 2 * s.period_ns() + braking_ns;
     let rest_from_ns = injected.max(last_rx_ns);
     let at_rest_ns = rest_ns.saturating_sub(rest_from_ns);

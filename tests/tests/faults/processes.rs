@@ -16,7 +16,7 @@ use flowrt_runtime::msg::{EventKind, FlowHeader, Reason, topic};
 use flowrt_runtime::time::now_ns;
 use flowrt_tests::fault::{
     ArmWatch, Reaction, STREAM_ACTION, UP_WAIT, Up, assert_holds_where_it_stands, first_after,
-    moving_after, nodes, one_at_a_time, rest_start, state_speeds,
+    moving_after, nodes, one_at_a_time, rest_start, state_speeds, stopj_braking_ns,
 };
 use flowrt_tests::servo::{Observer, Producer, distance, velocities};
 
@@ -341,9 +341,23 @@ fn a_killed_servo_is_stopped_by_the_robot_watchdog_and_its_restart_holds_the_pos
         at_kill > 0.005,
         "the arm was not moving at the kill: {at_kill} m/s"
     );
+    // At rest once the program's watchdog (`servo.watchdog_ms`) expired, one controller period
+    // noticed it and stopj braked the joints; beyond that only the test's polls may add.
+    let s = &up.config.servo;
+    let budget_ns = (s.watchdog_ms * 1e6) as u64 + 2 * s.period_ns() + stopj_braking_ns(&up, t0);
+    let poll_gap_ns = arm.max_poll_gap_ns(t0, rest);
+    let ms = |ns: u64| ns as f64 * 1e-6;
+    assert!(
+        rest - t0 <= budget_ns + 2 * poll_gap_ns,
+        "at rest {:.1} ms after the kill: budget {:.1} ms + 2 x poll gap {:.1} ms",
+        ms(rest - t0),
+        ms(budget_ns),
+        ms(poll_gap_ns)
+    );
     Reaction::new("kill -9 flowrt-servo", test)
         .expected("the robot program's watchdog stops the arm; the restarted servo reconnects, uploads its program, holds the pose")
         .measured(t0, rest)
+        .budget(budget_ns)
         .append();
 
     // Restarted by flowrt up: connected, program running, holding where the arm stands.
