@@ -605,9 +605,10 @@ pub fn faulted(
     (at, watch.at_rest_after(t0_ns, Duration::from_secs(5)))
 }
 
-/// How long the robot program's `stopj` takes to stop the joints moving as in the newest state
-/// received at or before `t_ns` (its deceleration, `ServoCommand::stop_decel_rad_s2`) `[ns]`.
-pub fn stopj_braking_ns(o: &Observer, t_ns: u64) -> u64 {
+/// How long joints moving as in the newest state received at or before `t_ns` take to stop at
+/// `decel_rad_s2` (the program's stopj: `ServoCommand::stop_decel_rad_s2`; the controller's own
+/// stops: `flowrt_ursim::controller::SAFETY_STOP_DECEL_RAD_S2`) `[ns]`.
+pub fn braking_ns(o: &Observer, t_ns: u64, decel_rad_s2: f64) -> u64 {
     let state = o
         .states
         .iter()
@@ -616,8 +617,24 @@ pub fn stopj_braking_ns(o: &Observer, t_ns: u64) -> u64 {
         .expect("a state before the stop")
         .state;
     let qd_max = state.qd.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+    (qd_max / decel_rad_s2 * 1e9) as u64
+}
+
+/// [`braking_ns`] at the robot program's stopj deceleration.
+pub fn stopj_braking_ns(o: &Observer, t_ns: u64) -> u64 {
     let decel = flowrt_runtime::robot_program::ServoCommand::default().stop_decel_rad_s2;
-    (qd_max / decel * 1e9) as u64
+    braking_ns(o, t_ns, decel)
+}
+
+/// The servo's worst wake-up lateness in the run whose summary (written at exit) is `summary`,
+/// counting a tick that overran from the deadline it slept until: what this VM's scheduling
+/// adds to any budget, measured rather than hidden in a constant `[ns]`.
+pub fn worst_wake_up_ns(summary: &std::path::Path) -> u64 {
+    let text = std::fs::read_to_string(summary).expect("the servo's summary");
+    let v: serde_json::Value = serde_json::from_str(&text).expect("the summary is JSON");
+    v["wake_latency_ns"]["max"]
+        .as_u64()
+        .expect("wake_latency_ns.max")
 }
 
 /// Asserts that a (re)started servo, from its `Ready` at `ready_ns`, publishes state and holds

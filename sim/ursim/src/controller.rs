@@ -14,7 +14,7 @@ use flowrt_runtime::rtde::modes::{
 use flowrt_runtime::{kinematics::UrModel, motion::TcpPose};
 
 /// Deceleration of a stop the controller itself makes (protective stop, program stopped), rad/s².
-const SAFETY_STOP_DECEL_RAD_S2: f64 = 20.0;
+pub const SAFETY_STOP_DECEL_RAD_S2: f64 = 20.0;
 
 /// Everything the controller is configured with at start.
 #[derive(Clone, Debug, PartialEq)]

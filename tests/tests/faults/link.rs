@@ -13,7 +13,7 @@ use flowrt_runtime::msg::{EventKind, Reason};
 use flowrt_runtime::time::now_ns;
 use flowrt_tests::fault::{
     ArmWatch, Reaction, assert_held_after, faulted, first_after, moving_rig, one_at_a_time,
-    resumes_after, stopj_braking_ns,
+    resumes_after, stopj_braking_ns, worst_wake_up_ns,
 };
 use flowrt_tests::servo::{Producer, Rig};
 
@@ -48,17 +48,6 @@ fn detection_budget_ns(rig: &Rig, detection: Detection) -> u64 {
         Detection::AfterWatchdog => watchdog_ns + periods_ns,
         Detection::AtOnce => periods_ns,
     }
-}
-
-/// The servo's worst wake-up lateness this run `[ns]` (its summary, written at exit, counts a
-/// tick that overran periods from the deadline it slept until): what this VM's scheduling adds
-/// to any budget, measured rather than hidden in a constant.
-fn worst_wake_up_ns(rig: &Rig) -> u64 {
-    let text = std::fs::read_to_string(&rig.summary).expect("the servo's summary");
-    let v: serde_json::Value = serde_json::from_str(&text).expect("the summary is JSON");
-    v["wake_latency_ns"]["max"]
-        .as_u64()
-        .expect("wake_latency_ns.max")
 }
 
 /// After `inject`: the link fault was reported (its time printed against the budget), the arm
@@ -115,7 +104,7 @@ fn stops_then_resumes(
     assert!(rig.stop().success());
     let budget_ns = detection_budget_ns(rig, detection);
     let detected_ns = fault_ns.saturating_sub(injected);
-    let wake_ns = worst_wake_up_ns(rig);
+    let wake_ns = worst_wake_up_ns(&rig.summary);
     // The silence starts at the last package the servo received (robot/state keeps its receive
     // time while the link is down), which the simulator's send queue may deliver after the
     // injection's answer; a closed socket is noticed from the injection on.
