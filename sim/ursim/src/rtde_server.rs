@@ -2,8 +2,9 @@
 //! registers, input ownership across clients (IN_USE), and garbage answered and counted.
 
 use super::outputs::Source;
-use super::registers::parse_register;
-use super::session::{InputRecipe, Outgoing, OutputRecipe, Session, SessionState, write_loop};
+use super::session::{
+    Input, InputRecipe, Outgoing, OutputRecipe, Session, SessionState, write_loop,
+};
 use super::state::Sim;
 use flowrt_runtime::rtde::{
     DecodeError, Framer, MAX_PACKAGE_LEN, Message, PROTOCOL_VERSION, Recipe, Sender, TextLevel,
@@ -209,10 +210,7 @@ fn handle(sim: &Sim, session: &Session, msg: &Message<'_>) {
                 sim.claim(n, session.id);
             }
             let recipe_id = state.inputs.len() as u8 + 1;
-            let targets = names
-                .iter()
-                .map(|n| parse_register(n).map(|(_, r)| r))
-                .collect();
+            let targets = names.iter().map(|n| Input::resolve(n)).collect();
             let recipe = Recipe::new(recipe_id, answers.into_iter().flatten().collect());
             state.inputs.push(InputRecipe { recipe, targets });
             session.reply(

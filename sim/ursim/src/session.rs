@@ -34,8 +34,29 @@ pub struct OutputRecipe {
 
 pub struct InputRecipe {
     pub recipe: Recipe,
-    /// `None` for inputs the simulator accepts but does not model (speed slider, outputs).
-    pub targets: Vec<Option<Register>>,
+    /// `None` for inputs the simulator accepts but does not model (digital and analog outputs).
+    pub targets: Vec<Option<Input>>,
+}
+
+/// Where an input field's value goes.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum Input {
+    Register(Register),
+    /// `speed_slider_mask`: bit 0 set means "set the slider to `speed_slider_fraction`".
+    SpeedSliderMask,
+    /// `speed_slider_fraction`.
+    SpeedSliderFraction,
+}
+
+impl Input {
+    /// The modelled input called `name`, if it is one.
+    pub fn resolve(name: &str) -> Option<Input> {
+        match name {
+            "speed_slider_mask" => Some(Input::SpeedSliderMask),
+            "speed_slider_fraction" => Some(Input::SpeedSliderFraction),
+            _ => super::registers::parse_register(name).map(|(_, r)| Input::Register(r)),
+        }
+    }
 }
 
 #[derive(Default)]

@@ -12,8 +12,7 @@ use flowrt_runtime::time::{now_ns, sleep_until_ns};
 
 use super::controller::{Controller, Snapshot};
 use super::faults::Faults;
-use super::registers::Register;
-use super::session::{Delay, Session};
+use super::session::{Delay, Input, Session};
 
 /// Server-wide counters, readable through the control channel.
 #[derive(Debug, Default)]
@@ -98,10 +97,21 @@ impl Sim {
         lock(&self.owners).insert(name.to_string(), session);
     }
 
-    pub fn write_inputs(&self, values: impl Iterator<Item = (Register, Value)>) {
+    /// Writes one input package: its registers, and the speed slider when its mask says so (as
+    /// on the controller, a fraction outside 0..=1 is ignored).
+    pub fn write_inputs(&self, values: impl Iterator<Item = (Input, Value)>) {
         let mut c = self.controller();
-        for (reg, v) in values {
-            c.registers_mut().write_input(reg, v);
+        let (mut mask, mut fraction) = (0, None);
+        for (input, v) in values {
+            match (input, v) {
+                (Input::Register(reg), v) => c.registers_mut().write_input(reg, v),
+                (Input::SpeedSliderMask, Value::Uint32(m)) => mask = m,
+                (Input::SpeedSliderFraction, Value::Double(f)) => fraction = Some(f),
+                _ => {}
+            }
+        }
+        if let (1, Some(f)) = (mask & 1, fraction) {
+            let _ = c.set_speed_slider(f);
         }
     }
 

@@ -846,3 +846,65 @@ fn injected_delay_holds_every_package_back() {
     let lag_s = controller_time_s - client.sample().timestamp_s;
     assert!(lag_s >= 0.1, "the newest package is only {lag_s} s old");
 }
+
+/// The speed slider set over RTDE, as ur_rtde's `setSpeedSlider` does: `speed_slider_fraction`
+/// takes effect only in a package whose `speed_slider_mask` has bit 0 set.
+#[test]
+fn the_speed_slider_follows_rtde_inputs_only_under_its_mask() {
+    let _one = flowrt_tests::exclusive();
+    let sim = Ursim::start(&[]);
+    let mut s = TcpStream::connect(sim.rtde).expect("the RTDE port accepts");
+    s.set_read_timeout(Some(TIMEOUT))
+        .expect("setting a timeout");
+    let mut reply = [0u8; 4096];
+    request(
+        &mut s,
+        &Message::RequestProtocolVersion { version: 2 },
+        &mut reply,
+    );
+    let n = request(
+        &mut s,
+        &Message::SetupInputs {
+            names: "speed_slider_mask,speed_slider_fraction",
+        },
+        &mut reply,
+    );
+    assert_eq!(
+        decode(&reply[..n], Sender::Controller),
+        Ok(Message::SetupInputsReply {
+            recipe_id: 1,
+            types: "UINT32,DOUBLE"
+        })
+    );
+    let scaling = || {
+        let state = sim.control("state");
+        state
+            .split_whitespace()
+            .find_map(|w| w.strip_prefix("speed_scaling="))
+            .and_then(|v| v.parse::<f64>().ok())
+            .unwrap_or_else(|| panic!("no speed_scaling in {state:?}"))
+    };
+    let mut send = |mask: u32, fraction: f64| {
+        let mut payload = [0u8; 12];
+        payload[..4].copy_from_slice(&mask.to_be_bytes());
+        payload[4..].copy_from_slice(&fraction.to_be_bytes());
+        let mut buf = [0u8; 64];
+        let n = encode(
+            &Message::Data {
+                recipe_id: 1,
+                payload: &payload,
+            },
+            &mut buf,
+        )
+        .expect("encoding data");
+        s.write_all(&buf[..n]).expect("sending data");
+        // The simulator applies a package as it reads it: give it a moment.
+        std::thread::sleep(Duration::from_millis(50));
+    };
+    send(0, 0.3);
+    assert_eq!(scaling(), 1.0, "the mask was clear");
+    send(1, 0.25);
+    assert_eq!(scaling(), 0.25);
+    send(1, 1.5);
+    assert_eq!(scaling(), 0.25, "a fraction outside 0..=1 is ignored");
+}
