@@ -266,24 +266,28 @@ mod tests {
     }
 
     #[test]
-    fn at_half_speed_scaling_the_arm_moves_half_as_far_toward_its_target() {
+    fn at_half_speed_scaling_the_arm_takes_twice_as_long_to_its_target() {
+        // A step small enough that no speed or acceleration limit bounds the response.
         let mut target = START;
-        target[0] += 0.3;
-        let moved = |scaling: f64| {
+        target[0] += 0.01;
+        let steps_to_halfway = |scaling: f64| {
             let mut a = arm();
             a.set_speed_scaling(scaling);
-            for _ in 0..50 {
-                a.servo_step(&target, 0.1, 300.0, 0.002).unwrap();
-            }
-            assert!(a.qd_rad_s()[0] <= PI * scaling + 1e-12);
-            a.q_rad()[0] - START[0]
+            (1..=10_000)
+                .find(|_| {
+                    a.servo_step(&target, 0.1, 300.0, 0.002).unwrap();
+                    a.q_rad()[0] - START[0] >= 0.005
+                })
+                .unwrap_or(usize::MAX)
         };
-        let (full, half) = (moved(1.0), moved(0.5));
-        assert!(full > 0.01, "{full}");
-        // Early on, the motion grows as the square of the time passed: a quarter at half speed.
-        let ratio = half / full;
-        assert!((0.2..0.3).contains(&ratio), "{half} / {full} = {ratio}");
-        assert_eq!(moved(0.0), 0.0, "paused");
+        let (full, half) = (steps_to_halfway(1.0), steps_to_halfway(0.5));
+        assert!(full > 10 && full < 1_000, "{full}");
+        let ratio = half as f64 / full as f64;
+        assert!(
+            (ratio - 2.0).abs() < 0.05,
+            "{half} / {full} steps = {ratio}"
+        );
+        assert_eq!(steps_to_halfway(0.0), usize::MAX, "paused");
     }
 
     #[test]
