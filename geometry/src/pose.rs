@@ -2,7 +2,7 @@
 
 use glam::{DMat3, DMat4, DQuat, DVec3};
 
-use super::rotation;
+use crate::rotation;
 
 /// Pose of the TCP in the base frame.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -18,6 +18,23 @@ impl TcpPose {
         position_m: DVec3::ZERO,
         orientation: DQuat::IDENTITY,
     };
+
+    /// The tool pointing straight down at `position_m` (its z axis along -base z), its x axis
+    /// along base x: half a turn about base x.
+    pub const fn pointing_down(position_m: [f64; 3]) -> Self {
+        Self {
+            position_m: DVec3::from_array(position_m),
+            orientation: DQuat::from_xyzw(1.0, 0.0, 0.0, 0.0),
+        }
+    }
+
+    /// Pointing down at `position_m`, the tool's x axis turned `yaw_rad` from base x about base z.
+    pub fn pointing_down_yawed(position_m: [f64; 3], yaw_rad: f64) -> Self {
+        Self {
+            position_m: DVec3::from_array(position_m),
+            orientation: DQuat::from_rotation_z(yaw_rad) * DQuat::from_xyzw(1.0, 0.0, 0.0, 0.0),
+        }
+    }
 
     /// From UR's pose vector `[x, y, z, rx, ry, rz]` (m, rotation vector in rad).
     pub fn from_ur(pose: [f64; 6]) -> Self {

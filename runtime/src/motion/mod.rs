@@ -20,13 +20,11 @@
 
 mod cartesian;
 mod limits;
-mod pose;
-pub mod rotation;
 mod ruckig6;
 
 pub use cartesian::{CartesianInterpolator, CartesianStep, CartesianTarget, REANCHOR_RAD};
+pub use flowrt_geometry::{TcpPose, TcpTwist, rotation};
 pub use limits::MotionLimits;
-pub use pose::{TcpPose, TcpTwist};
 pub use ruckig6::{
     ControlInterface, DOFS, InputParameter, OutputParameter, Ruckig, RuckigResult, Synchronization,
 };

@@ -70,10 +70,7 @@ impl RobotDrive {
             Some((_, host_ns)) => state.host_ns.saturating_sub(host_ns) as f64 * 1e-9,
         };
         Drive::Step(Step {
-            tcp: TcpPose {
-                position_m: [pose[0], pose[1], pose[2]],
-                rotation_vector_rad: [pose[3], pose[4], pose[5]],
-            },
+            tcp: TcpPose::from_ur(pose),
             // A gripper may report a hair beyond its nominal stroke.
             gripper_width_m: width.clamp(0.0, GRIPPER_MAX_WIDTH_M),
             dt_s: dt_s.clamp(MIN_STEP_S, MAX_STEP_S),
@@ -117,7 +114,7 @@ mod tests {
         let mut d = RobotDrive::default();
         let first = step(d.next(Some(&state(1, 1_000_000_000, 0.0)), 0.033));
         assert_eq!(first.dt_s, 0.033);
-        assert_eq!(first.tcp.position_m, [0.0, -0.5, 0.1]);
+        assert_eq!(first.tcp.position_m.to_array(), [0.0, -0.5, 0.1]);
         assert_eq!(first.gripper_width_m, 0.04);
         let later = step(d.next(Some(&state(9, 1_020_000_000, 0.01)), 0.033));
         assert!((later.dt_s - 0.020).abs() < 1e-12);

@@ -38,10 +38,9 @@ impl SyntheticWorld {
             hand: view(&cfg.cameras.hand),
         })?;
         let first_dt_s = 1.0 / f64::from(cfg.cameras.agent.fps);
-        let home = TcpPose {
-            position_m: w.home_tcp_m,
-            rotation_vector_rad: w.home_rotation_vector_rad,
-        };
+        let [x, y, z] = w.home_tcp_m;
+        let [rx, ry, rz] = w.home_rotation_vector_rad;
+        let home = TcpPose::from_ur([x, y, z, rx, ry, rz]);
         // The first step places the tool without sweeping it through the objects.
         world.step(&home, 0.0, first_dt_s)?;
         Ok(Self {

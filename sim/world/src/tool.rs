@@ -10,44 +10,10 @@ use glam::{Mat3, Quat, Vec3};
 
 use crate::WorldError;
 
-/// A TCP pose as the robot reports it: base-frame position and rotation vector (axis times angle).
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct TcpPose {
-    pub position_m: [f64; 3],
-    pub rotation_vector_rad: [f64; 3],
-}
-
-impl TcpPose {
-    /// The gripper pointing straight down at `position_m`, fingers closing along base y.
-    pub fn pointing_down(position_m: [f64; 3]) -> Self {
-        TcpPose {
-            position_m,
-            rotation_vector_rad: [std::f64::consts::PI, 0.0, 0.0],
-        }
-    }
-
-    /// Pointing down at `position_m`, the tool's x axis turned `yaw_rad` from base x about base z.
-    pub fn pointing_down_yawed(position_m: [f64; 3], yaw_rad: f64) -> Self {
-        let rotation = glam::DQuat::from_rotation_z(yaw_rad)
-            * glam::DQuat::from_rotation_x(std::f64::consts::PI);
-        TcpPose {
-            position_m,
-            rotation_vector_rad: rotation.to_scaled_axis().to_array(),
-        }
-    }
-
-    fn as_array(&self) -> [f64; 6] {
-        let [x, y, z] = self.position_m;
-        let [rx, ry, rz] = self.rotation_vector_rad;
-        [x, y, z, rx, ry, rz]
-    }
-}
+pub use flowrt_geometry::TcpPose;
 
 /// Where the tool is before the first step: pointing down, 30 cm above the table's robot side.
-pub const PARKED_TCP: TcpPose = TcpPose {
-    position_m: [0.0, -0.35, 0.30],
-    rotation_vector_rad: [std::f64::consts::PI, 0.0, 0.0],
-};
+pub const PARKED_TCP: TcpPose = TcpPose::pointing_down([0.0, -0.35, 0.30]);
 
 /// Fully open gripper, like a Robotiq 2F-85.
 pub const GRIPPER_MAX_WIDTH_M: f64 = 0.085;
@@ -112,7 +78,7 @@ pub struct ToolPose {
 impl ToolPose {
     /// Validates a robot pose and gripper width and converts them.
     pub fn new(tcp: &TcpPose, gripper_width_m: f64) -> Result<Self, WorldError> {
-        let pose = tcp.as_array();
+        let pose = tcp.to_ur();
         if pose.iter().any(|v| !v.is_finite()) {
             return Err(WorldError::NonFiniteTcp { pose });
         }

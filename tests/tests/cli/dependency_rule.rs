@@ -100,3 +100,12 @@ fn no_service_links_the_offline_toolchain() {
         );
     }
 }
+
+#[test]
+fn the_pose_is_a_leaf_and_the_world_links_no_ipc() {
+    assert_free_of(
+        "flowrt-geometry",
+        &["rt-config", "flowrt-runtime", "iceoryx2", "rapier2d"],
+    );
+    assert_free_of("flowrt-world", &["iceoryx2", "flowrt-runtime"]);
+}
