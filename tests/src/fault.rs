@@ -493,6 +493,7 @@ pub struct Reaction {
     expected: &'static str,
     reaction_ms: Option<f64>,
     budget_ms: Option<f64>,
+    allowance_ms: Option<f64>,
     detail: Option<String>,
 }
 
@@ -505,6 +506,7 @@ impl Reaction {
             expected: "",
             reaction_ms: None,
             budget_ms: None,
+            allowance_ms: None,
             detail: None,
         }
     }
@@ -512,6 +514,13 @@ impl Reaction {
     /// The budget the configuration gives the reaction `[ns]`.
     pub fn budget(mut self, budget_ns: u64) -> Reaction {
         self.budget_ms = Some(budget_ns as f64 * 1e-6);
+        self
+    }
+
+    /// What the test allowed on top of the budget because this run measured it (the servo's
+    /// worst wake-up, the gaps between the test's polls) `[ns]`.
+    pub fn allowance(mut self, allowance_ns: u64) -> Reaction {
+        self.allowance_ms = Some(allowance_ns as f64 * 1e-6);
         self
     }
 
@@ -540,6 +549,7 @@ impl Reaction {
             "test": self.test,
             "reaction_ms": self.reaction_ms,
             "budget_ms": self.budget_ms,
+            "allowance_ms": self.allowance_ms,
             "expected": self.expected,
             "unix_s": std::time::SystemTime::now()
                 .duration_since(std::time::UNIX_EPOCH)

@@ -46,9 +46,11 @@ fn main() -> anyhow::Result<()> {
             (None, None) => "-".to_owned(),
         };
         let expected = v["expected"].as_str().unwrap_or_default();
-        let budget = v["budget_ms"]
-            .as_f64()
-            .map_or("-".to_owned(), |ms| format!("{ms:.0} ms"));
+        let budget = match (v["budget_ms"].as_f64(), v["allowance_ms"].as_f64()) {
+            (Some(ms), Some(allowed)) => format!("{ms:.0} ms + {allowed:.0} ms measured"),
+            (Some(ms), None) => format!("{ms:.0} ms"),
+            (None, _) => "-".to_owned(),
+        };
         println!("| {fault} | {expected} | `{test}` | {reaction} | {budget} |");
     }
     Ok(())

@@ -164,6 +164,7 @@ fn stops_then_resumes(
     reaction
         .measured(t0, fault_ns.max(rest_ns))
         .budget(rest_budget_ns)
+        .allowance(wake_ns + 2 * poll_gap_ns)
         .detail(format!(
             "LinkLost after {:.0} ms (budget {:.0} ms from the silence), at rest after {:.0} ms",
             ms(detected_ns),

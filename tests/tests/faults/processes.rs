@@ -358,6 +358,7 @@ fn a_killed_servo_is_stopped_by_the_robot_watchdog_and_its_restart_holds_the_pos
         .expected("the robot program's watchdog stops the arm; the restarted servo reconnects, uploads its program, holds the pose")
         .measured(t0, rest)
         .budget(budget_ns)
+        .allowance(2 * poll_gap_ns)
         .append();
 
     // Restarted by flowrt up: connected, program running, holding where the arm stands.

@@ -63,6 +63,7 @@ fn assert_stop_budget(
     reaction
         .measured(t0_ns, fault_ns.max(rest_ns))
         .budget(budget_ns)
+        .allowance(wake_ns + 2 * poll_gap_ns)
         .append();
 }
 
