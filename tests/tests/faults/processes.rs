@@ -139,6 +139,31 @@ fn kill_mid_run(service: &'static str, test: &'static str, chunks: Chunks) {
     });
     let starved = first_after(&up, t0, EventKind::Starved).expect("starved");
     let starved_ns = up.events[starved].t_ns;
+    // Starved once the chunk that ran out has run all its actions: h_a of them, due from its
+    // observation (the scripted policy's record, else no later than the kill), one period to
+    // notice. On top only the longest overrun this run's servo reported.
+    let starved_chunk = up.events[starved].chunk_id;
+    let observed_ns = scripted
+        .as_ref()
+        .and_then(|p| p.sent.iter().find(|c| c.chunk_id == starved_chunk))
+        .map_or(t0, |c| c.t_obs_ns);
+    let (c, period_ns) = (&up.config.cadence, up.config.servo.period_ns());
+    let starve_budget_ns = u64::from(c.h_a) * c.action_dt_ns() + period_ns;
+    let overrun_ns = up
+        .of(EventKind::Overrun)
+        .iter()
+        .filter(|e| e.t_ns >= observed_ns && e.t_ns <= starved_ns)
+        .map(|e| (e.value * period_ns as f64) as u64)
+        .max()
+        .unwrap_or(0);
+    assert!(
+        starved_ns - observed_ns <= starve_budget_ns + overrun_ns,
+        "starved {:.1} ms after the observation of its last chunk: budget {:.1} ms + longest \
+         overrun {:.1} ms",
+        (starved_ns - observed_ns) as f64 * 1e-6,
+        starve_budget_ns as f64 * 1e-6,
+        overrun_ns as f64 * 1e-6
+    );
     // Late (the h_e actions ran out) comes no later than Starved; with chunks of h_e actions
     // both fall on the same tick.
     let late = first_after(&up, t0, EventKind::Late).expect("a late event after the kill");
@@ -177,6 +202,8 @@ fn kill_mid_run(service: &'static str, test: &'static str, chunks: Chunks) {
             println!("{service}: resumed before the arm stood");
             reaction
                 .measured(t0, starved_ns)
+                .budget((observed_ns + starve_budget_ns).saturating_sub(t0))
+                .allowance(overrun_ns)
                 .detail("to starved: resumed before at rest")
                 .append();
         }
