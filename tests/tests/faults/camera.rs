@@ -288,9 +288,35 @@ fn stale_observations_are_never_executed(
         verdicts.len(),
         (t1 - t0) as f64 * 1e-6
     );
+    // The first stale chunk comes once the last good observation is max_obs_age_ms old and the
+    // servo asks again: within a request period (h_e actions) while it executes, a retry
+    // (max(2 x lead, max_obs_age_ms)) once it starved, then one inference. The inference is the
+    // measured part: the servo's own lead (latency estimate + request margin) in its `Requested`
+    // events.
+    let (cadence, period_ns) = (&p.rig.config.cadence, p.rig.config.servo.period_ns());
+    let lead_ns = p
+        .rig
+        .of(EventKind::Requested)
+        .iter()
+        .filter(|e| e.t_ns <= t1)
+        .map(|e| (e.value * 1e9) as u64)
+        .max()
+        .unwrap_or(0);
+    let request_period_ns = u64::from(cadence.h_e) * cadence.action_dt_ns();
+    let retry_ns = (2 * lead_ns).max(p.max_obs_age_ns);
+    let budget_ns = p.max_obs_age_ns + request_period_ns.max(retry_ns) + period_ns;
+    assert!(
+        t1 - t0 <= budget_ns + lead_ns,
+        "first TooOld {:.0} ms after the fault: budget {:.0} ms + the servo's lead {:.0} ms",
+        (t1 - t0) as f64 * 1e-6,
+        budget_ns as f64 * 1e-6,
+        lead_ns as f64 * 1e-6
+    );
     Reaction::new(what, test)
         .expected("chunks from stale observations rejected as TooOld (after max_obs_age_ms = 500 ms + one inference); fresh chunks again once live")
         .measured(t0, t1)
+        .budget(budget_ns)
+        .allowance(lead_ns)
         .append();
     let Pipeline {
         mut rig,
