@@ -23,8 +23,9 @@ const CAPACITY: usize = 1024;
 /// Chunks in flight to the servo thread, which takes every queued one each tick (2 ms); a policy
 /// sends one per h_e actions.
 const INBOX_CAPACITY: usize = 64;
-/// How long the thread sleeps between rounds.
-const DRAIN_EVERY: Duration = Duration::from_micros(500);
+/// How long the thread sleeps between rounds: the longest a chunk waits for the servo thread's
+/// ring, on top of the servo's period.
+pub const DRAIN_EVERY: Duration = Duration::from_micros(500);
 
 /// One message for the bus.
 #[derive(Clone, Copy, Debug, PartialEq)]

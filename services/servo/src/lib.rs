@@ -43,6 +43,7 @@ mod startup;
 mod stats;
 mod tick;
 
+pub use bus_thread::DRAIN_EVERY as BUS_DRAIN_PERIOD;
 pub use error::ServoError;
 pub use monitor::run;
 pub use record::{RING_CAPACITY, Record, TickTiming};

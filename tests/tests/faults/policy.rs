@@ -78,6 +78,34 @@ fn sent_at(producer: &Producer) -> HashMap<u64, u64> {
         .collect()
 }
 
+/// The budget of a verdict "in the next servo tick": the bus thread's drain period, then the
+/// servo's period `[ns]`.
+fn verdict_budget_ns(o: &Observer) -> u64 {
+    flowrt_servo::BUS_DRAIN_PERIOD.as_nanos() as u64 + o.config.servo.period_ns()
+}
+
+/// What this run's scheduling added to a verdict between `from_ns` and `to_ns`, measured: the
+/// bus thread's longest lag behind a tick in publishing its state (the same normal-priority
+/// thread hands the chunks in) and the servo's longest overrun `[ns]`.
+fn verdict_allowance_ns(o: &Observer, from_ns: u64, to_ns: u64) -> u64 {
+    let period_ns = o.config.servo.period_ns() as f64;
+    let bus_ns = o
+        .states
+        .iter()
+        .filter(|p| p.tick_ns >= from_ns && p.tick_ns <= to_ns)
+        .map(|p| p.publish_ns.saturating_sub(p.tick_ns))
+        .max()
+        .unwrap_or(0);
+    let overrun_ns = o
+        .of(EventKind::Overrun)
+        .iter()
+        .filter(|e| e.t_ns >= from_ns && e.t_ns <= to_ns)
+        .map(|e| (e.value * period_ns) as u64)
+        .max()
+        .unwrap_or(0);
+    bus_ns + overrun_ns
+}
+
 /// Fault: a policy sends one chunk of each bad kind (NaN, infinity, a huge step, a waypoint out
 /// of the workspace, a gripper target out of range, stale, answering a request the servo never
 /// made, too short, the wrong period, observed in the future, another contract version), 150 ms
@@ -101,11 +129,23 @@ fn every_kind_of_bad_chunk_is_rejected_with_its_reason_while_the_arm_moves_on() 
     let v = verdicts(&rig);
     let sent = sent_at(&producer);
     let mut slowest_ns = 0;
+    let budget_ns = verdict_budget_ns(&rig);
+    let mut allowance_ns = 0;
     for &(id, what, reason) in &expected {
         assert_eq!(v.get(&id), Some(&Some(reason)), "the {what} chunk {id}");
         let rejected = rig.of(EventKind::Rejected);
         let at = rejected.iter().find(|e| e.chunk_id == id).unwrap().t_ns;
-        slowest_ns = slowest_ns.max(at.saturating_sub(sent[&id]));
+        let took_ns = at.saturating_sub(sent[&id]);
+        let allowed_ns = verdict_allowance_ns(&rig, sent[&id], at);
+        assert!(
+            took_ns <= budget_ns + allowed_ns,
+            "the {what} chunk's verdict took {:.2} ms: budget {:.2} ms + {:.2} ms measured",
+            took_ns as f64 * 1e-6,
+            budget_ns as f64 * 1e-6,
+            allowed_ns as f64 * 1e-6
+        );
+        slowest_ns = slowest_ns.max(took_ns);
+        allowance_ns = allowance_ns.max(allowed_ns);
     }
     let bad: Vec<u64> = expected.iter().map(|e| e.0).collect();
     for id in sent.keys().filter(|id| !bad.contains(id)) {
@@ -123,6 +163,8 @@ fn every_kind_of_bad_chunk_is_rejected_with_its_reason_while_the_arm_moves_on() 
     )
     .expected("each chunk rejected whole with its reason in the next servo tick; motion continues on the valid chunks")
     .measured(0, slowest_ns)
+    .budget(budget_ns)
+    .allowance(allowance_ns)
     .append();
 }
 
@@ -171,13 +213,30 @@ fn a_flood_of_bad_chunks_neither_starves_the_servo_nor_stops_the_arm() {
         .collect();
     let seen = sent.keys().filter(|id| v.contains_key(id)).count();
     let valid_lost = valid.iter().filter(|id| !v.contains_key(id)).count();
-    let latency_ns = rig
+    // Every verdict in the next tick, as without a flood: the servo judges every queued chunk.
+    let budget_ns = verdict_budget_ns(&rig);
+    let (mut latency_ns, mut allowance_ns) = (0, 0);
+    for e in rig
         .events
         .iter()
         .filter(|e| e.kind == EventKind::Accepted.code() || e.kind == EventKind::Rejected.code())
-        .filter_map(|e| Some(e.t_ns.saturating_sub(*sent.get(&e.chunk_id)?)))
-        .max()
-        .unwrap_or(0);
+    {
+        let Some(&sent_ns) = sent.get(&e.chunk_id) else {
+            continue;
+        };
+        let took_ns = e.t_ns.saturating_sub(sent_ns);
+        let allowed_ns = verdict_allowance_ns(&rig, sent_ns, e.t_ns);
+        assert!(
+            took_ns <= budget_ns + allowed_ns,
+            "chunk {}'s verdict took {:.2} ms: budget {:.2} ms + {:.2} ms measured",
+            e.chunk_id,
+            took_ns as f64 * 1e-6,
+            budget_ns as f64 * 1e-6,
+            allowed_ns as f64 * 1e-6
+        );
+        latency_ns = latency_ns.max(took_ns);
+        allowance_ns = allowance_ns.max(allowed_ns);
+    }
     let missed: f64 = rig
         .of(EventKind::Overrun)
         .iter()
@@ -198,6 +257,8 @@ fn a_flood_of_bad_chunks_neither_starves_the_servo_nor_stops_the_arm() {
     )
     .expected("bad chunks rejected with their reasons, valid ones executed, no fault, no starvation; reaction = slowest verdict")
     .measured(0, latency_ns)
+    .budget(budget_ns)
+    .allowance(allowance_ns)
     .append();
     // The servo gives every queued chunk a verdict each tick; only a stall longer than its
     // queue (topic::ACTIONS.buffer chunks) could overwrite a valid one.
