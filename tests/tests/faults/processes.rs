@@ -61,6 +61,9 @@ enum Chunks {
     Real,
 }
 
+/// What a killed camera, predictor or policy must lead to.
+const STARVES_AND_RESUMES: &str = "late, then starved: braking to zero within the limits; resumed on the first fresh chunk after the restart (a camera back before the chunks ran out rides through)";
+
 /// Runs the deployment, SIGKILLs `service` mid-run and checks the whole story: late, starved,
 /// at rest within the limits, the service restarted by `flowrt up`, motion resumed on a fresh
 /// chunk, the dead process's iceoryx2 registrations reclaimed.
@@ -122,6 +125,7 @@ fn kill_mid_run(service: &'static str, test: &'static str, chunks: Chunks) {
                 );
                 println!("{service}: rode through its restart without starving");
                 Reaction::new(service_fault(service), test)
+                    .expected(STARVES_AND_RESUMES)
                     .detail("rode through: the restarted camera was back before the chunks ran out")
                     .append();
                 assert!(up.stop().success(), "flowrt up failed; log:\n{}", up.log());
@@ -186,9 +190,7 @@ fn kill_mid_run(service: &'static str, test: &'static str, chunks: Chunks) {
     let resumed_ns = first_after(&up, starved_ns, EventKind::Resumed).map(|i| up.events[i].t_ns);
     // The reaction is measured to the controlled state: the arm at rest, or (when a fresh chunk
     // resumed it first) to `starved`, where braking began.
-    let reaction = Reaction::new(service_fault(service), test).expected(
-        "late, then starved: braking to zero within the limits; resumed on the first fresh chunk after the restart",
-    );
+    let reaction = Reaction::new(service_fault(service), test).expected(STARVES_AND_RESUMES);
     match rest_start(&state_speeds(&up.states), starved_ns) {
         Some(rest) if resumed_ns.is_none_or(|r| rest < r) => {
             println!(
