@@ -33,7 +33,7 @@ pub use super::mask::task_mask;
 use super::meta::{Embodiment, EpisodeMeta, task_labels};
 use flowrt_episode::{Channel, ReadError, Recording, json};
 use flowrt_infer::preprocess::Preprocessor;
-use flowrt_infer::proprio::{PROPRIO_DIM, StateHistory, tcp_pose};
+use flowrt_infer::proprio::{PROPRIO_DIM, ProprioHistory, tcp_pose};
 use flowrt_runtime::schedule::action::convert_chunk;
 
 /// What to load and at which sizes.
@@ -218,8 +218,8 @@ fn unix_ns(t_ns: u64, offset: i128) -> u64 {
 }
 
 /// The robot states as the servo published them, `host_ns` moved onto the Unix axis.
-fn history(states: &[(u64, json::RobotState)], offset: i128) -> StateHistory {
-    let mut h = StateHistory::new(states.len());
+fn history(states: &[(u64, json::RobotState)], offset: i128) -> ProprioHistory {
+    let mut h = ProprioHistory::new(states.len());
     for (_, s) in states {
         h.push(&msg::RobotState {
             host_ns: unix_ns(s.host_ns, offset),

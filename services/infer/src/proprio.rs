@@ -45,11 +45,11 @@ impl Interpolate for Proprio {
 
 /// The newest robot states, as proprioception.
 #[derive(Debug)]
-pub struct StateHistory {
+pub struct ProprioHistory {
     states: History<Proprio>,
 }
 
-impl StateHistory {
+impl ProprioHistory {
     /// Keeps the last `capacity` states (500 per second of history at 500 Hz).
     pub fn new(capacity: usize) -> Self {
         Self {
@@ -101,7 +101,7 @@ mod tests {
 
     #[test]
     fn interpolates_between_the_states_around_the_capture_time() {
-        let mut h = StateHistory::new(8);
+        let mut h = ProprioHistory::new(8);
         assert_eq!(h.at(5), None);
         h.push(&state(1_000, 0.1, 0.0, 0.02));
         h.push(&state(3_000, 0.3, 0.4, 0.04));
@@ -117,7 +117,7 @@ mod tests {
 
     #[test]
     fn holds_the_ends_outside_the_history() {
-        let mut h = StateHistory::new(2);
+        let mut h = ProprioHistory::new(2);
         for (t, x) in [(10, 0.1), (20, 0.2), (30, 0.3)] {
             h.push(&state(t, x, 0.0, 0.0));
         }

@@ -20,7 +20,7 @@ use super::workspace::Workspace;
 use flowrt_infer::coalesce::Coalescer;
 use flowrt_infer::latency::{LatencyLog, LatencySummary};
 use flowrt_infer::model::InferError;
-use flowrt_infer::proprio::{PROPRIO_DIM, StateHistory, tcp_pose};
+use flowrt_infer::proprio::{PROPRIO_DIM, ProprioHistory, tcp_pose};
 use flowrt_infer::skips::Skips;
 use flowrt_infer::window::FrameWindow;
 
@@ -94,7 +94,7 @@ struct Inputs {
     requests: Subscriber<InferRequest>,
     agent_window: FrameWindow<ReceivedSlice<FrameHeader>>,
     hand_window: FrameWindow<ReceivedSlice<FrameHeader>>,
-    history: StateHistory,
+    history: ProprioHistory,
     /// The newest usable flow, borrowed from shared memory.
     flow: Option<ReceivedSlice<FlowHeader>>,
     pending: Coalescer<InferRequest>,
@@ -115,7 +115,7 @@ impl Inputs {
             requests: bus.subscriber(topic::INFER_REQUEST).create()?,
             agent_window: window(),
             hand_window: window(),
-            history: StateHistory::new(STATE_HISTORY),
+            history: ProprioHistory::new(STATE_HISTORY),
             flow: None,
             pending: Coalescer::default(),
             frame_skips: Skips::new("camera frame"),
