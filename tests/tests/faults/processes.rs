@@ -460,16 +460,19 @@ fn a_hung_service_that_stops_pinging_its_watchdog_is_killed_and_restarted() {
     println!("{line}");
     let new_pid = up.wait_up("camera", from_line, None);
     assert_ne!(new_pid, pid, "the hung camera was not replaced");
-    // The launcher polls its children every few ms; the period is the unit's 2 s.
+    // The unit's 2 s counts from the last ping, which a service sends every half period (1903 ms
+    // seen after a ping 97 ms before the SIGSTOP); the launcher polls its children every few ms,
+    // and a quarter period covers that and this test's read of its log.
+    let period_ms = 2_000.0;
     let reaction_ms = (killed - t0) as f64 * 1e-6;
     assert!(
-        (2_000.0..4_000.0).contains(&reaction_ms),
-        "killed {reaction_ms:.0} ms after the SIGSTOP, not after its 2 s watchdog"
+        (period_ms / 2.0..period_ms * 1.25).contains(&reaction_ms),
+        "killed {reaction_ms:.0} ms after the SIGSTOP, not within its 2 s watchdog of the last ping"
     );
     Reaction::new("SIGSTOP flowrt-camera (hung, no watchdog ping)", test)
-        .expected("killed after its WATCHDOG_USEC (2 s) and restarted, as systemd would")
+        .expected("killed after its WATCHDOG_USEC (2 s) from the last ping and restarted, as systemd would")
         .measured(t0, killed)
-        .budget(4_000_000_000)
+        .budget((period_ms * 1.25 * 1e6) as u64)
         .append();
     let status = up.stop();
     assert!(
