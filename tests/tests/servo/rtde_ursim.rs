@@ -635,14 +635,12 @@ fn request(stream: &mut TcpStream, msg: &Message<'_>, reply: &mut [u8]) -> usize
     size
 }
 
-#[test]
-fn the_server_tolerates_what_real_clients_do() {
-    let _one = flowrt_tests::exclusive();
-    let sim = Ursim::start(&[]);
+/// A raw RTDE connection to `sim` that has agreed on protocol version 2.
+fn raw_session(sim: &Ursim) -> TcpStream {
     let mut s = TcpStream::connect(sim.rtde).expect("the RTDE port accepts");
     s.set_read_timeout(Some(TIMEOUT))
         .expect("setting a timeout");
-    let mut reply = [0u8; 4096];
+    let mut reply = [0u8; 64];
     let n = request(
         &mut s,
         &Message::RequestProtocolVersion { version: 2 },
@@ -652,6 +650,15 @@ fn the_server_tolerates_what_real_clients_do() {
         decode(&reply[..n], Sender::Controller),
         Ok(Message::ProtocolVersionReply { accepted: true })
     );
+    s
+}
+
+#[test]
+fn the_server_tolerates_what_real_clients_do() {
+    let _one = flowrt_tests::exclusive();
+    let sim = Ursim::start(&[]);
+    let mut s = raw_session(&sim);
+    let mut reply = [0u8; 4096];
     // A trailing comma; a register in two recipes of one client; ids 1, 2 in setup order.
     let setup = Message::SetupInputs {
         names: "input_int_register_30,input_double_register_40,",
@@ -853,15 +860,8 @@ fn injected_delay_holds_every_package_back() {
 fn the_speed_slider_follows_rtde_inputs_only_under_its_mask() {
     let _one = flowrt_tests::exclusive();
     let sim = Ursim::start(&[]);
-    let mut s = TcpStream::connect(sim.rtde).expect("the RTDE port accepts");
-    s.set_read_timeout(Some(TIMEOUT))
-        .expect("setting a timeout");
+    let mut s = raw_session(&sim);
     let mut reply = [0u8; 4096];
-    request(
-        &mut s,
-        &Message::RequestProtocolVersion { version: 2 },
-        &mut reply,
-    );
     let n = request(
         &mut s,
         &Message::SetupInputs {
