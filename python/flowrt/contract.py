@@ -188,6 +188,19 @@ class WorldState(_Message):
     ]
 
 
+class RecorderCommand(_Message):
+    """Where an episode starts or ends, on `recorder/control`: `action` is a `RecorderAction`."""
+
+    _type_name = "flowrt::RecorderCommand"
+    _fields_ = [
+        ("contract", u32),
+        ("action", u32),
+        ("seq", u64),
+        ("episode", u64),
+        ("sent_ns", u64),
+    ]
+
+
 #: Every type of the contract, for the layout check.
 TYPES = [
     Stamp,
@@ -198,6 +211,7 @@ TYPES = [
     InferRequest,
     RobotState,
     ServoEvent,
+    RecorderCommand,
     WorldObject,
     WorldState,
 ]
@@ -259,5 +273,13 @@ class Reason(enum.IntEnum):
     Unreachable = 20
 
 
+class RecorderAction(enum.IntEnum):
+    Start = 1
+    Stop = 2
+
+
 #: Every wire enum, by its Rust name.
-ENUMS = {e.__name__: e for e in [CameraId, PixelFormat, FlowEncoding, EventKind, Reason]}
+ENUMS = {
+    e.__name__: e
+    for e in [CameraId, PixelFormat, FlowEncoding, EventKind, Reason, RecorderAction]
+}

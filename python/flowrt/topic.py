@@ -29,6 +29,7 @@ ROBOT_STATE = Topic("robot/state", 2, 64, 1, 2, False)
 INFER_REQUEST = Topic("infer/request", 2, 4, 1, 2, True)
 SERVO_EVENTS = Topic("servo/events", 2, 256, 0, 2, True)
 SIM_WORLD = Topic("sim/world", 2, 16, 1, 2, True)
+RECORDER_CONTROL = Topic("recorder/control", 2, 16, 0, 2, True)
 
 #: All topics.
 ALL = [
@@ -41,4 +42,5 @@ ALL = [
     INFER_REQUEST,
     SERVO_EVENTS,
     SIM_WORLD,
+    RECORDER_CONTROL,
 ]

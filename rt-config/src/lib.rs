@@ -22,6 +22,7 @@ mod reader;
 mod robot;
 mod rt;
 mod servo;
+mod teleop;
 mod ursim;
 mod validate;
 
@@ -37,8 +38,9 @@ pub use models::{
 };
 pub use reader::{Choice, Reader, Section};
 pub use robot::{ActionFrame, Gripper, Model, Robot, RobotKind, Rotation};
-pub use rt::{Bus, Compression, Recorder, Rt, RtService};
+pub use rt::{Bus, Compression, Episodes, Recorder, Rt, RtService};
 pub use servo::{Clock, Limits, Servo};
+pub use teleop::Teleop;
 pub use ursim::Ursim;
 pub use validate::MAX_ACTIONS;
 
@@ -70,6 +72,8 @@ pub struct Config {
     pub bus: Bus,
     /// The controller simulator (flowrt-ursim) only.
     pub ursim: Ursim,
+    /// Teleoperation (`flowrt teleop`) and the trimming of recorded demos.
+    pub teleop: Teleop,
 }
 
 impl Section for Config {
@@ -86,6 +90,7 @@ impl Section for Config {
             recorder: r.section("recorder"),
             bus: r.section("bus"),
             ursim: r.section("ursim"),
+            teleop: r.section("teleop"),
         }
     }
 }

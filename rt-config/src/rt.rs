@@ -103,8 +103,28 @@ pub struct Recorder {
     /// The open chunk is closed and handed to the OS at least this often, ms: what a killed
     /// recorder can lose, whatever the chunk size.
     pub flush_ms: f64,
-    /// Start a new episode file after this long, s (0: one episode per recorder run).
+    /// Start a new episode file after this long, s (0: one episode per recorder run); `timed`
+    /// episodes only.
     pub episode_s: f64,
+    /// Who decides where episodes start and end.
+    pub episodes: Episodes,
+}
+
+/// Who decides where the recorder's episodes start and end.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Episodes {
+    /// The recorder: one file from start to stop, or one per `episode_s`.
+    Timed,
+    /// Commands on `recorder/control` (`flowrt teleop`, `flowrt record`); nothing is written
+    /// between a stop and the next start.
+    Commanded,
+}
+impl crate::Choice for Episodes {
+    const CHOICES: &'static [(&'static str, Self)] = &[
+        ("timed", Episodes::Timed),
+        ("commanded", Episodes::Commanded),
+    ];
 }
 
 /// MCAP chunk compression.
@@ -136,6 +156,7 @@ impl Section for Recorder {
             chunk_kib: r.uint("chunk_kib", 4096, 16..=1 << 20) as u32,
             flush_ms: r.float("flush_ms", 500.0, 10.0..=60_000.0),
             episode_s: r.float("episode_s", 0.0, 0.0..=86_400.0),
+            episodes: r.choice("episodes", Episodes::Timed),
         }
     }
 }

@@ -375,3 +375,23 @@ fn relative_weights_paths_are_relative_to_the_file_that_names_them() {
     assert_eq!(cfg.policy.model.weights, "/abs/pi_g.safetensors");
     assert!(load("").unwrap().policy.model.random_weights());
 }
+
+#[test]
+fn a_teleop_speed_the_servo_cannot_reach_is_refused_naming_both_keys() {
+    let e = errors("[teleop]\nmax_lin_m_s = 0.3\n[servo]\nmax_lin_vel_m_s = 0.2\n").to_string();
+    assert!(
+        e.contains("teleop.max_lin_m_s") && e.contains("servo.max_lin_vel_m_s"),
+        "{e}"
+    );
+    let e = errors("[teleop]\nh_e = 2\n[cadence]\naction_dt_ms = 10\nexec_latency_ms = 25\nh_e = 4\n")
+        .to_string();
+    assert!(e.contains("teleop.h_e * cadence.action_dt_ms"), "{e}");
+}
+
+#[test]
+fn recorder_episodes_are_timed_unless_commanded() {
+    assert_eq!(load("").unwrap().recorder.episodes, crate::Episodes::Timed);
+    let cfg = load("[recorder]\nepisodes = \"commanded\"\n").unwrap();
+    assert_eq!(cfg.recorder.episodes, crate::Episodes::Commanded);
+    assert!(errors("[recorder]\nepisodes = \"manual\"\n").to_string().contains("recorder.episodes"));
+}

@@ -39,6 +39,33 @@ pub fn check(cfg: &Config, problems: &mut Vec<Problem>) {
         push(problems, "cadence.exec_latency_ms", c.exec_latency_ms, msg);
     }
 
+    let t = &cfg.teleop;
+    if t.h_e > c.h_a {
+        let msg = format!("must be <= cadence.h_a ({})", c.h_a);
+        push(problems, "teleop.h_e", t.h_e, msg);
+    }
+    let teleop_window_ms = f64::from(t.h_e) * c.action_dt_ms;
+    if c.exec_latency_ms >= teleop_window_ms {
+        let msg = format!(
+            "must be shorter than teleop.h_e * cadence.action_dt_ms ({teleop_window_ms} ms), the window a teleoperated chunk runs in"
+        );
+        push(problems, "cadence.exec_latency_ms", c.exec_latency_ms, msg);
+    }
+    if t.max_lin_m_s > cfg.servo.max_lin_vel_m_s {
+        let msg = format!(
+            "must be <= servo.max_lin_vel_m_s ({} m/s): the servo would never reach it",
+            cfg.servo.max_lin_vel_m_s
+        );
+        push(problems, "teleop.max_lin_m_s", t.max_lin_m_s, msg);
+    }
+    if t.max_rot_rad_s > cfg.servo.max_rot_vel_rad_s {
+        let msg = format!(
+            "must be <= servo.max_rot_vel_rad_s ({} rad/s): the servo would never reach it",
+            cfg.servo.max_rot_vel_rad_s
+        );
+        push(problems, "teleop.max_rot_rad_s", t.max_rot_rad_s, msg);
+    }
+
     let s = &cfg.servo;
     if cfg.robot.kind == RobotKind::Ur {
         let allowed: &[u32] = match cfg.robot.model {

@@ -14,7 +14,7 @@ use iceoryx2::prelude::ZeroCopySend;
 
 use super::{
     ActionChunk, CameraId, EventKind, FlowEncoding, FlowHeader, FrameHeader, InferRequest,
-    PixelFormat, ProducerTiming, Reason, RobotState, ServoEvent, Stamp, WorldObject, WorldState,
+    PixelFormat, ProducerTiming, Reason, RecorderAction, RecorderCommand, RobotState, ServoEvent, Stamp, WorldObject, WorldState,
 };
 
 /// One field of a message type.
@@ -151,6 +151,7 @@ pub fn types() -> Vec<TypeLayout> {
             ServoEvent,
             [contract, kind, reason, _pad, seq, t_ns, chunk_id, value]
         ),
+        layout!(RecorderCommand, [contract, action, seq, episode, sent_ns]),
         layout!(WorldObject, [label, on_table, x_m, y_m, yaw_rad, base_z_m]),
         layout!(
             WorldState,
@@ -195,6 +196,10 @@ pub fn enums() -> Vec<EnumLayout> {
         EnumLayout {
             name: "Reason",
             variants: variants(Reason::ALL, Reason::code),
+        },
+        EnumLayout {
+            name: "RecorderAction",
+            variants: variants(RecorderAction::ALL, RecorderAction::code),
         },
     ]
 }

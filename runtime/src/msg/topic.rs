@@ -64,6 +64,9 @@ pub const SERVO_EVENTS: Topic = topic("servo/events", 2, 256, 0, 2, true);
 /// Ground truth of the synthetic world, once per camera tick ([`super::WorldState`]).
 pub const SIM_WORLD: Topic = topic("sim/world", 2, 16, 1, 2, true);
 
+/// Where episodes start and end when a person decides ([`super::RecorderCommand`]).
+pub const RECORDER_CONTROL: Topic = topic("recorder/control", 2, 16, 0, 2, true);
+
 /// All topics, for tools that subscribe to everything (the recorder).
 pub const ALL: &[Topic] = &[
     FRAMES_AGENT,
@@ -75,4 +78,5 @@ pub const ALL: &[Topic] = &[
     INFER_REQUEST,
     SERVO_EVENTS,
     SIM_WORLD,
+    RECORDER_CONTROL,
 ];

@@ -11,9 +11,11 @@ use std::time::{Duration, Instant};
 
 use flowrt_runtime::bus::{Bus, BusError, Header, SliceSubscriber, Subscriber};
 use flowrt_runtime::lifecycle::Process;
-use flowrt_runtime::msg::{self, FlowHeader, FrameHeader, PixelFormat, topic};
+use flowrt_runtime::msg::{
+    self, FlowHeader, FrameHeader, PixelFormat, RecorderAction, RecorderCommand, topic,
+};
 use flowrt_runtime::time::now_ns;
-use rt_config::Config;
+use rt_config::{Config, Episodes};
 
 use flowrt_episode::{Channel, EpisodeWriter, RawImage, RecordError, json};
 
@@ -114,10 +116,15 @@ struct Recorder<'c> {
     /// After a write error: when to try a new episode file, and the wait after that one.
     retry: Option<(Instant, Duration)>,
     finished: Vec<PathBuf>,
+    /// The number of the commanded episode being written (`recorder.episodes = "commanded"`).
+    commanded: Option<u64>,
 }
 
 impl<'c> Recorder<'c> {
     fn episode_path(&self) -> PathBuf {
+        if let Some(n) = self.commanded {
+            return PathBuf::from(&self.cfg.recorder.directory).join(RecorderCommand::file_name(n));
+        }
         let unix_s = std::time::SystemTime::now()
             .duration_since(std::time::UNIX_EPOCH)
             .map_or(0, |d| d.as_secs());
@@ -145,7 +152,10 @@ impl<'c> Recorder<'c> {
     /// file tried with backoff) but not the loop, so the pipeline keeps running.
     fn write(&mut self, write: impl FnOnce(&mut EpisodeWriter) -> Result<(), RecordError>) {
         let Some(writer) = self.writer.as_mut() else {
-            self.unwritten += 1;
+            // Between commanded episodes nothing is meant to be written.
+            if self.cfg.recorder.episodes == Episodes::Timed || self.commanded.is_some() {
+                self.unwritten += 1;
+            }
             return;
         };
         if let Err(e) = write(writer) {
@@ -166,6 +176,10 @@ impl<'c> Recorder<'c> {
         let Some((at, wait)) = self.retry else {
             return;
         };
+        if self.cfg.recorder.episodes == Episodes::Commanded && self.commanded.is_none() {
+            self.retry = None;
+            return;
+        }
         if Instant::now() < at {
             return;
         }
@@ -288,6 +302,35 @@ impl<'c> Recorder<'c> {
     }
 }
 
+impl Recorder<'_> {
+    /// Starts or stops a commanded episode; ignored, with a warning, in `timed` mode (a stray
+    /// command must not cut a deployment's recording).
+    fn command(&mut self, command: &RecorderCommand, ports: &Subscriptions) {
+        if self.cfg.recorder.episodes != Episodes::Commanded {
+            tracing::warn!("recorder/control ignored: recorder.episodes is \"timed\"");
+            return;
+        }
+        match RecorderAction::try_from(command.action) {
+            Ok(RecorderAction::Start) => {
+                self.finish_episode(ports);
+                self.commanded = Some(command.episode);
+                // The next episode starts with nothing unwritten or skipped of its own.
+                (self.skipped_frames, self.unwritten) = (0, 0);
+                if let Err(e) = self.start_episode() {
+                    tracing::error!("{e}");
+                    self.failure = Some(e.to_string());
+                    self.retry = Some((Instant::now() + RETRY_FIRST, RETRY_FIRST));
+                }
+            }
+            Ok(RecorderAction::Stop) => {
+                self.finish_episode(ports);
+                self.commanded = None;
+            }
+            Err(e) => tracing::warn!("recorder/control: {e}"),
+        }
+    }
+}
+
 /// What a recorder run did.
 #[derive(Debug, Clone, Default, PartialEq, Eq, serde::Serialize)]
 pub struct Report {
@@ -332,20 +375,29 @@ pub fn run(process: &mut Process) -> Result<Report, StartError> {
         failure: None,
         retry: None,
         finished: Vec::new(),
+        commanded: None,
     };
-    rec.start_episode()?;
+    let control: Subscriber<RecorderCommand> = bus.subscriber(topic::RECORDER_CONTROL).create()?;
+    if cfg.recorder.episodes == Episodes::Timed {
+        rec.start_episode()?;
+    }
     process.ready("");
     let mut last_status = Instant::now();
     let flush_every = Duration::from_secs_f64(cfg.recorder.flush_ms * 1e-3);
     let mut last_flush = Instant::now();
     while !process.stop_requested() {
+        while let Ok(Some(command)) = control.receive() {
+            drain(&mut rec, &ports);
+            rec.command(&command, &ports);
+        }
         drain(&mut rec, &ports);
         rec.retry();
         if last_flush.elapsed() >= flush_every {
             last_flush = Instant::now();
             rec.flush();
         }
-        if cfg.recorder.episode_s > 0.0
+        if cfg.recorder.episodes == Episodes::Timed
+            && cfg.recorder.episode_s > 0.0
             && rec.episode_started.elapsed().as_secs_f64() >= cfg.recorder.episode_s
         {
             rec.finish_episode(&ports);
@@ -360,6 +412,7 @@ pub fn run(process: &mut Process) -> Result<Report, StartError> {
             let lost: u64 = ports.lost().iter().map(|(_, n)| n).sum();
             let state = match (&rec.writer, &rec.failure) {
                 (None, Some(f)) => format!("STOPPED ({f})"),
+                (None, None) => "waiting for an episode".to_owned(),
                 _ => "recording".to_owned(),
             };
             let missed: u64 = ports.missed_before_start().iter().map(|(_, n)| n).sum();
