@@ -38,6 +38,7 @@ impl Running {
             run_dir: run_dir.to_owned(),
             duration: None,
             logs: None,
+            status_line: true,
         };
         let flag = Arc::clone(&stop);
         let supervisor = Supervisor::new(plan, options, move || flag.load(Ordering::Relaxed))

@@ -13,6 +13,7 @@
 //! Children run in their own process group (a terminal's Ctrl-C reaches only the launcher, which
 //! then stops them in order) and get SIGTERM if the launcher itself dies.
 
+mod background;
 mod binaries;
 mod child;
 mod events;
@@ -23,9 +24,10 @@ mod run;
 mod status;
 mod supervisor;
 
+pub use background::Background;
 pub use binaries::service_binaries;
 pub use child::SUMMARY_DIR_ENV;
 pub use plan::{Plan, ServiceSpec};
 pub use preflight::check_models;
-pub use run::{UpOptions, default_log_dir, up};
+pub use run::{UpOptions, default_log_dir, up, utc_stamp};
 pub use supervisor::{Outcome, Supervisor, SupervisorOptions, own_dir};

@@ -36,7 +36,7 @@ pub fn default_log_dir() -> PathBuf {
 }
 
 /// `YYYYMMDD-HHMMSS` of a Unix time, UTC.
-fn utc_stamp(unix_s: u64) -> String {
+pub fn utc_stamp(unix_s: u64) -> String {
     let (days, rem) = (unix_s / 86_400, unix_s % 86_400);
     // Civil date from days since 1970-01-01 (Howard Hinnant's algorithm).
     let z = days as i64 + 719_468;
@@ -90,6 +90,7 @@ pub fn up(cfg: &Config, options: &UpOptions) -> anyhow::Result<Outcome> {
         run_dir: run_dir.path().to_owned(),
         duration: options.seconds.map(Duration::from_secs_f64),
         logs: logs.clone(),
+        status_line: true,
     };
     let outcome = Supervisor::new(&plan, supervisor_options, move || stop.requested())?.run()?;
     let restarts: Vec<String> = outcome

@@ -28,6 +28,9 @@ pub struct SupervisorOptions {
     pub duration: Option<Duration>,
     /// Each service's stdout and stderr go to `NAME.log` here (None: they share the launcher's).
     pub logs: Option<PathBuf>,
+    /// Whether the supervisor prints `flowrt up`'s status line (a front end with a line of its
+    /// own, `flowrt teleop`, turns it off; events are printed either way).
+    pub status_line: bool,
 }
 
 /// How a run ended.
@@ -104,7 +107,7 @@ impl Supervisor {
         while !self.stop_requested(deadline) {
             self.supervise_once();
             self.print_events();
-            if last_line.elapsed() >= every {
+            if self.options.status_line && last_line.elapsed() >= every {
                 self.print_status(started, terminal);
                 last_line = Instant::now();
             }
@@ -113,7 +116,9 @@ impl Supervisor {
         // The last numbers before the stop, on a line of their own.
         self.supervise_once();
         self.print_events();
-        self.print_status(started, false);
+        if self.options.status_line {
+            self.print_status(started, false);
+        }
         Ok(self.shutdown())
     }
 
