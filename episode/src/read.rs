@@ -211,13 +211,29 @@ impl Recording {
     ) -> Result<u64, ReadError> {
         let mut summary = self.info()?.summary;
         summary.extend(extra.iter().map(|(k, v)| (k.clone(), v.clone())));
-        self.copy_to(out, |_| summary)
+        self.copy_to(out, |_| true, |_| summary)
     }
 
-    /// Copies every readable message into `out`, then the summary `summary(messages)`.
+    /// [`Recording::with_summary`] keeping only the messages logged within `log_ns` (Unix ns,
+    /// both ends included): a demo without its static head and tail. Returns the messages kept.
+    pub fn trimmed(
+        &self,
+        out: &Path,
+        log_ns: (u64, u64),
+        extra: &BTreeMap<String, String>,
+    ) -> Result<u64, ReadError> {
+        let mut summary = self.info()?.summary;
+        summary.extend(extra.iter().map(|(k, v)| (k.clone(), v.clone())));
+        let keep = |m: &mcap::Message<'_>| (log_ns.0..=log_ns.1).contains(&m.log_time);
+        self.copy_to(out, keep, |_| summary)
+    }
+
+    /// Copies every readable message `keep` accepts into `out`, then the summary
+    /// `summary(messages)`.
     fn copy_to(
         &self,
         out: &Path,
+        keep: impl Fn(&mcap::Message<'_>) -> bool,
         summary: impl FnOnce(u64) -> BTreeMap<String, String>,
     ) -> Result<u64, ReadError> {
         if same_file(&self.path, out) {
@@ -227,7 +243,7 @@ impl Recording {
         }
         let mut writer = self.writer(out)?;
         let mut n = 0;
-        for m in self.messages()? {
+        for m in self.messages()?.filter(|m| keep(m)) {
             writer.write(&m).map_err(|e| self.mcap_err(e))?;
             n += 1;
         }

@@ -30,7 +30,8 @@ use rt_config::{ActionFrame, Rotation};
 pub use super::error::DatasetError;
 use super::human_masks::ExternalMasks;
 pub use super::mask::task_mask;
-use super::meta::{Embodiment, EpisodeMeta, task_labels};
+use super::executed::{RecordedChunk, executed, label};
+use super::meta::{Embodiment, EpisodeMeta, Labels, task_labels};
 use flowrt_episode::{Channel, ReadError, Recording, json};
 use flowrt_infer::preprocess::Preprocessor;
 use flowrt_infer::proprio::{PROPRIO_DIM, ProprioHistory, tcp_pose};
@@ -51,6 +52,8 @@ pub struct LoadOptions {
     pub successful_only: bool,
     /// Only episodes of this embodiment (None: both).
     pub embodiment: Option<Embodiment>,
+    /// Also episodes that ended in a fault (their summary has `fault`).
+    pub include_faulted: bool,
     /// The convention actions are expressed in (`robot.action_frame`, `robot.rotation`).
     pub action_frame: ActionFrame,
     pub rotation: Rotation,
@@ -67,6 +70,7 @@ impl LoadOptions {
             step_dt_ms: None,
             successful_only: false,
             embodiment: None,
+            include_faulted: false,
             action_frame: ActionFrame::Base,
             rotation: Rotation::EulerXyz,
         }
@@ -105,7 +109,11 @@ pub fn load(dirs: &[PathBuf], options: &LoadOptions) -> Result<Vec<Episode>, Dat
         let meta = read_meta(&path)?;
         if (options.successful_only && !meta.success)
             || options.embodiment.is_some_and(|e| e != meta.embodiment)
+            || (meta.fault.is_some() && !options.include_faulted)
         {
+            if let Some(fault) = &meta.fault {
+                tracing::info!("skipping {} (ended in a fault: {fault})", path.display());
+            }
             continue;
         }
         episodes.push(load_episode(meta, options)?);
@@ -166,8 +174,8 @@ struct Raw {
     labels: BTreeMap<u64, Vec<u8>>,
     /// Robot states with their publish time, Unix ns.
     states: Vec<(u64, json::RobotState)>,
-    /// The chunks: `t_obs` (monotonic ns) and actions.
-    chunks: Vec<(u64, Vec<[f64; ACTION_DIM]>)>,
+    /// The chunks as recorded (`t_obs` monotonic).
+    chunks: Vec<json::ActionChunk>,
 }
 
 fn read_raw(rec: &Recording) -> Result<Raw, ReadError> {
@@ -182,7 +190,7 @@ fn read_raw(rec: &Recording) -> Result<Raw, ReadError> {
             }
             topic if topic == Channel::Actions.topic() => {
                 if let Ok(c) = serde_json::from_slice::<json::ActionChunk>(&m.data) {
-                    raw.chunks.push((c.t_obs_ns, c.actions));
+                    raw.chunks.push(c);
                 }
             }
             topic if topic == Channel::RobotState.topic() => {
@@ -202,6 +210,23 @@ fn read_raw(rec: &Recording) -> Result<Raw, ReadError> {
     raw.hand.sort_by_key(|f| f.0);
     raw.states.sort_by_key(|s| s.1.host_ns);
     Ok(raw)
+}
+
+/// The label image recorded with each agent frame, in the frames' capture order (None where
+/// the recorder lost it): the ground truth `flowrt label measure` scores masks against.
+pub(crate) fn frame_labels(
+    path: &Path,
+) -> Result<Vec<Option<foxglove::messages::RawImage>>, DatasetError> {
+    let raw = read_raw(&Recording::open(path)?)?;
+    raw.agent
+        .iter()
+        .map(|(t, _)| {
+            raw.labels
+                .get(t)
+                .map(|d| decode(path, "labels", d))
+                .transpose()
+        })
+        .collect()
 }
 
 /// Unix minus monotonic time of the recording, from its robot states (see the module doc).
@@ -392,35 +417,69 @@ pub fn load_episode(meta: EpisodeMeta, options: &LoadOptions) -> Result<Episode,
             chunk: None,
         });
     }
-    // Robot demos: each chunk at the step nearest its t_obs (a later chunk of the same step
-    // replaces an earlier one), anchored at the pose of that time.
-    if let (Some(offset), Some(h)) = (offset, &states)
-        && !steps.is_empty()
-    {
-        let slack_ns = dt_ns / 2;
+    if let (Some(offset), Some(h)) = (offset, &states) {
         let to = (options.action_frame, options.rotation);
-        for (t_obs, actions) in &raw.chunks {
-            let t = unix_ns(*t_obs, offset);
-            let k = steps.partition_point(|s| s.t_unix_ns < t);
-            let nearest = [k.saturating_sub(1), k.min(steps.len() - 1)]
-                .into_iter()
-                .min_by_key(|&i| steps[i].t_unix_ns.abs_diff(t));
-            let (Some(k), Some(pose)) = (nearest, h.at(t)) else {
-                continue;
-            };
-            if steps[k].t_unix_ns.abs_diff(t) > slack_ns {
-                continue;
-            }
-            let chunk = convert_chunk(
-                actions,
-                &tcp_pose(&pose),
-                crate::demos::expert::CONVENTION,
-                to,
-            );
+        label_steps(&meta, &raw, offset, h, dt_ns, to, &mut steps);
+    }
+    Ok(Episode { meta, steps })
+}
+
+/// Robot demos: each chunk's label at the step nearest its `t_obs` (a later chunk of the same
+/// step replaces an earlier one), in convention `to`, anchored at the pose of that time.
+fn label_steps(
+    meta: &EpisodeMeta,
+    raw: &Raw,
+    offset: i128,
+    h: &ProprioHistory,
+    dt_ns: u64,
+    to: (ActionFrame, Rotation),
+    steps: &mut [Step],
+) {
+    if steps.is_empty() {
+        return;
+    }
+    let pose_at = |t: u64| h.at(t).map(|p| tcp_pose(&p));
+    let recorded: Vec<RecordedChunk<'_>> = raw
+        .chunks
+        .iter()
+        .map(|c| RecordedChunk {
+            id: c.chunk_id,
+            t_obs_unix_ns: unix_ns(c.t_obs_ns, offset),
+            dt_ns: c.dt_ns,
+            actions: &c.actions,
+        })
+        .collect();
+    let done = match meta.labels {
+        Labels::Planned => Vec::new(),
+        Labels::Executed => {
+            let ticks = raw
+                .states
+                .iter()
+                .filter_map(|(_, s)| Some((s.chunk_id, s.action_index?)));
+            executed(&recorded, ticks, pose_at, meta.convention)
+        }
+    };
+    let slack_ns = dt_ns / 2;
+    for c in &recorded {
+        let t = c.t_obs_unix_ns;
+        let k = steps.partition_point(|s| s.t_unix_ns < t);
+        let nearest = [k.saturating_sub(1), k.min(steps.len() - 1)]
+            .into_iter()
+            .min_by_key(|&i| steps[i].t_unix_ns.abs_diff(t));
+        let (Some(k), Some(pose)) = (nearest, pose_at(t)) else {
+            continue;
+        };
+        if steps[k].t_unix_ns.abs_diff(t) > slack_ns {
+            continue;
+        }
+        let chunk = match meta.labels {
+            Labels::Planned => Some(convert_chunk(c.actions, &pose, meta.convention, to)),
+            Labels::Executed => label(&done, t, &pose, c.actions.len(), to),
+        };
+        if let Some(chunk) = chunk {
             steps[k].chunk = Some(chunk.iter().map(|a| a.map(|v| v as f32)).collect());
         }
     }
-    Ok(Episode { meta, steps })
 }
 
 #[cfg(test)]

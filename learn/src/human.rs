@@ -209,6 +209,9 @@ fn record(
         success,
         action_dt_ms: cfg.cadence.action_dt_ms,
         h_e: cfg.cadence.h_e,
+        labels: crate::meta::Labels::Planned,
+        convention: crate::demos::expert::CONVENTION,
+        fault: None,
     };
     let mut summary: BTreeMap<String, String> = meta.to_summary();
     let demo_s = demo.elapsed_s();

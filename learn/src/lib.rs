@@ -10,6 +10,7 @@ pub mod dataset;
 pub mod demos;
 mod error;
 pub mod eval;
+mod executed;
 pub mod human;
 pub mod human_masks;
 mod mask;
@@ -17,4 +18,4 @@ pub mod meta;
 pub mod train;
 
 pub use dataset::{DatasetError, Episode, LoadOptions, Step, load};
-pub use meta::{Embodiment, EpisodeMeta, instruction, task_labels};
+pub use meta::{Embodiment, EpisodeMeta, Labels, instruction, task_labels};

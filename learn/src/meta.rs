@@ -6,6 +6,7 @@ use std::path::{Path, PathBuf};
 use std::str::FromStr;
 
 use flowrt_world::Task;
+use rt_config::{ActionFrame, Choice, Rotation};
 
 use super::error::DatasetError;
 
@@ -93,6 +94,46 @@ pub struct EpisodeMeta {
     pub action_dt_ms: f64,
     /// Actions executed per chunk.
     pub h_e: u32,
+    /// Which chunks train the policy.
+    pub labels: Labels,
+    /// The convention the recorded chunks are in (`robot.action_frame`, `robot.rotation` of
+    /// the deployment that recorded them).
+    pub convention: (ActionFrame, Rotation),
+    /// Why the episode ended in a fault (a lost device or link, a protective stop); training
+    /// skips it unless asked for.
+    pub fault: Option<String>,
+}
+
+/// Which action chunks of an episode are its training labels.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Labels {
+    /// The chunks as planned (a scripted expert plans the whole horizon each time).
+    Planned,
+    /// The actions the servo executed after each observation, strung together up to `h_a`:
+    /// a teleoperator decides each action as it comes, so a chunk's tail is a guess and the
+    /// actions that followed are what they did.
+    Executed,
+}
+
+impl Labels {
+    fn as_str(self) -> &'static str {
+        match self {
+            Labels::Planned => "planned",
+            Labels::Executed => "executed",
+        }
+    }
+}
+
+impl FromStr for Labels {
+    type Err = String;
+
+    fn from_str(s: &str) -> Result<Self, String> {
+        match s {
+            "planned" => Ok(Labels::Planned),
+            "executed" => Ok(Labels::Executed),
+            _ => Err(format!("labels {s:?}: must be \"planned\" or \"executed\"")),
+        }
+    }
 }
 
 /// Keys [`EpisodeMeta`] occupies in the summary.
@@ -135,7 +176,40 @@ impl EpisodeMeta {
             "false" => false,
             v => return Err(parse::<bool>(path, "success", v).unwrap_err()),
         };
+        // Keys newer than the first demos, with the values those demos had.
+        let optional = |key: &'static str| summary.get(key).map(String::as_str);
+        fn choice<C: Choice + PartialEq>(
+            path: &Path,
+            key: &'static str,
+            v: Option<&str>,
+            default: C,
+        ) -> Result<C, DatasetError> {
+            match v {
+                None => Ok(default),
+                Some(v) => C::CHOICES
+                    .iter()
+                    .find(|(n, _)| *n == v)
+                    .map(|(_, c)| *c)
+                    .ok_or_else(|| DatasetError::BadMeta {
+                        path: path.to_owned(),
+                        key,
+                        value: v.to_owned(),
+                    }),
+            }
+        }
+        let expert = crate::demos::expert::CONVENTION;
+        let convention = (
+            choice(path, "action_frame", optional("action_frame"), expert.0)?,
+            choice(path, "rotation", optional("rotation"), expert.1)?,
+        );
+        let labels = match optional("labels") {
+            None => Labels::Planned,
+            Some(v) => parse(path, "labels", v)?,
+        };
         Ok(Self {
+            labels,
+            convention,
+            fault: optional("fault").map(str::to_owned),
             path: path.to_owned(),
             task: parse(path, "task", get("task")?)?,
             scenario: get("scenario")?.to_owned(),
@@ -162,7 +236,15 @@ impl EpisodeMeta {
             self.action_dt_ms.to_string(),
             self.h_e.to_string(),
         ];
-        KEYS.iter().map(|k| (*k).to_owned()).zip(values).collect()
+        let mut summary: BTreeMap<String, String> =
+            KEYS.iter().map(|k| (*k).to_owned()).zip(values).collect();
+        summary.insert("labels".into(), self.labels.as_str().into());
+        summary.insert("action_frame".into(), self.convention.0.name().into());
+        summary.insert("rotation".into(), self.convention.1.name().into());
+        if let Some(fault) = &self.fault {
+            summary.insert("fault".into(), fault.clone());
+        }
+        summary
     }
 
     /// The task, or an error naming the bad number.
@@ -191,7 +273,25 @@ mod tests {
             success: true,
             action_dt_ms: 100.0,
             h_e: 4,
+            labels: Labels::Executed,
+            convention: (ActionFrame::Tool, Rotation::Rotvec),
+            fault: Some("input device lost".into()),
         }
+    }
+
+    #[test]
+    fn a_summary_of_the_first_demos_reads_with_their_conventions() {
+        let mut s = meta().to_summary();
+        for key in ["labels", "action_frame", "rotation", "fault"] {
+            s.remove(key);
+        }
+        let m = EpisodeMeta::from_summary(Path::new("e.mcap"), &s).unwrap();
+        assert_eq!(m.labels, Labels::Planned);
+        assert_eq!(m.convention, crate::demos::expert::CONVENTION);
+        assert_eq!(m.fault, None);
+        s.insert("rotation".into(), "quaternion".into());
+        let e = EpisodeMeta::from_summary(Path::new("e.mcap"), &s).unwrap_err();
+        assert!(e.to_string().contains("rotation"), "{e}");
     }
 
     #[test]

@@ -5,9 +5,6 @@
 
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
-use std::sync::Arc;
-use std::sync::atomic::{AtomicBool, Ordering};
-use std::thread::JoinHandle;
 use std::time::{Duration, Instant};
 
 use anyhow::Context;
@@ -22,7 +19,7 @@ use rt_config::Config;
 use super::RobotBehavior;
 use super::expert::{Expert, Phase};
 use crate::{Embodiment, EpisodeMeta, instruction};
-use flowrt_up::{Outcome, Plan, Supervisor, SupervisorOptions, own_dir};
+use flowrt_up::{Background, Plan, SupervisorOptions, own_dir};
 
 /// How long the services may take to come up on a loaded 2-core machine.
 const START_TIMEOUT: Duration = Duration::from_secs(240);
@@ -96,76 +93,29 @@ struct ExpertTopics {
     actions: Publisher<ActionChunk>,
 }
 
-/// The services running under the supervisor, on their own thread.
-struct Services {
-    stop: Arc<AtomicBool>,
-    thread: Option<JoinHandle<anyhow::Result<Outcome>>>,
-}
-
-impl Services {
-    fn start(cfg: &Config, run_dir: &Path) -> anyhow::Result<Self> {
-        let mut plan = Plan::for_config(cfg);
-        // The expert stands in for the models.
-        plan.services
-            .retain(|s| !matches!(s.name, "predictor" | "policy"));
-        let config = run_dir.join("flowrt.toml");
-        std::fs::write(&config, cfg.to_toml())?;
-        let options = SupervisorOptions {
-            config,
-            bin_dir: own_dir()?,
-            run_dir: run_dir.to_owned(),
-            duration: None,
-            logs: None,
-        };
-        let stop = Arc::new(AtomicBool::new(false));
-        let flag = Arc::clone(&stop);
-        let supervisor = Supervisor::new(&plan, options, move || flag.load(Ordering::Relaxed))?;
-        let thread = std::thread::spawn(move || supervisor.run());
-        Ok(Self {
-            stop,
-            thread: Some(thread),
-        })
-    }
-
-    fn failed(&self) -> bool {
-        self.thread.as_ref().is_none_or(JoinHandle::is_finished)
-    }
-
-    /// Why the supervisor ended early (it stops only on a start-up failure).
-    fn failure(mut self, during: &str) -> anyhow::Error {
-        let cause = match self.thread.take().map(JoinHandle::join) {
-            Some(Ok(Err(e))) => format!("{e:#}"),
-            Some(Ok(Ok(_))) => "the supervisor stopped".to_owned(),
-            _ => "the supervisor thread panicked".to_owned(),
-        };
-        anyhow::anyhow!("the services failed {during}: {cause}")
-    }
-
-    /// Stops every service (the servo first) and says how they ended.
-    fn stop(mut self) -> anyhow::Result<Outcome> {
-        self.stop.store(true, Ordering::Relaxed);
-        match self.thread.take().map(JoinHandle::join) {
-            Some(Ok(outcome)) => outcome,
-            Some(Err(_)) => anyhow::bail!("the supervisor thread panicked"),
-            None => anyhow::bail!("the services were already stopped"),
-        }
-    }
-}
-
-impl Drop for Services {
-    fn drop(&mut self) {
-        self.stop.store(true, Ordering::Relaxed);
-        if let Some(t) = self.thread.take() {
-            let _ = t.join();
-        }
-    }
+/// The services of one episode: the deployment without the models, which the expert replaces.
+fn start_services(cfg: &Config, run_dir: &Path) -> anyhow::Result<Background> {
+    let mut plan = Plan::for_config(cfg);
+    plan.services
+        .retain(|s| !matches!(s.name, "predictor" | "policy"));
+    let config = run_dir.join("flowrt.toml");
+    std::fs::write(&config, cfg.to_toml())?;
+    let options = SupervisorOptions {
+        config,
+        bin_dir: own_dir()?,
+        run_dir: run_dir.to_owned(),
+        duration: None,
+        logs: None,
+        status_line: true,
+    };
+    Background::start(&plan, options)
 }
 
 /// Waits until the servo publishes states, the camera world states, and the recorder has opened
 /// its episode file; None when the supervisor ended first (a service failed to start).
 fn wait_ready(
     ports: &ExpertTopics,
-    services: &Services,
+    services: &Background,
     rec_dir: &Path,
 ) -> anyhow::Result<Option<(RobotState, WorldState)>> {
     let since = Instant::now();
@@ -183,7 +133,7 @@ fn wait_ready(
         if let (Some(s), Some(w), true) = (state, world, recording) {
             return Ok(Some((s, w)));
         }
-        if services.failed() {
+        if services.ended() {
             return Ok(None);
         }
         if since.elapsed() > START_TIMEOUT {
@@ -213,7 +163,7 @@ pub fn record(base: &Config, spec: &EpisodeSpec) -> anyhow::Result<EpisodeResult
         requests: bus.subscriber(topic::INFER_REQUEST).create()?,
         actions: bus.publisher(topic::ACTIONS).create()?,
     };
-    let services = Services::start(&cfg, run_dir.path())?;
+    let services = start_services(&cfg, run_dir.path())?;
     let Some((mut state, mut world)) = wait_ready(&ports, &services, &rec_dir)? else {
         return Err(services.failure("during start-up"));
     };
@@ -237,7 +187,7 @@ pub fn record(base: &Config, spec: &EpisodeSpec) -> anyhow::Result<EpisodeResult
     let mut last_chunk: Option<Instant> = None;
     let (mut chunks, mut success_at) = (0u64, None::<Instant>);
     while started.elapsed() < spec.time_limit {
-        if services.failed() {
+        if services.ended() {
             return Err(services.failure("mid-episode"));
         }
         ports.requests.wait(Duration::from_millis(5))?;
@@ -314,6 +264,9 @@ pub fn record(base: &Config, spec: &EpisodeSpec) -> anyhow::Result<EpisodeResult
         success,
         action_dt_ms: cadence.action_dt_ms,
         h_e: cadence.h_e,
+        labels: crate::meta::Labels::Planned,
+        convention: super::expert::CONVENTION,
+        fault: None,
     };
     let mut extra: BTreeMap<String, String> = meta.to_summary();
     extra.insert("demo_s".to_owned(), format!("{demo_s:.3}"));

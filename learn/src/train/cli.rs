@@ -76,6 +76,10 @@ pub struct Common {
     /// threshold, and `[robot]` action convention (default: the embedded one).
     #[arg(long)]
     pub config: Option<PathBuf>,
+    /// Also train on episodes that ended in a fault (a lost input device, a protective stop:
+    /// their summary has `fault`), which are skipped by default.
+    #[arg(long)]
+    pub include_faulted: bool,
 }
 
 #[derive(Debug, Clone, Args)]
@@ -118,8 +122,14 @@ fn prepare(common: &Common) -> Result<(Config, Device), TrainError> {
     Ok((cfg, device(&common.device)?))
 }
 
-fn load_options(cfg: &Config, agent_hw: (usize, usize), mask_hw: (usize, usize)) -> LoadOptions {
+fn load_options(
+    cfg: &Config,
+    common: &Common,
+    agent_hw: (usize, usize),
+    mask_hw: (usize, usize),
+) -> LoadOptions {
     LoadOptions {
+        include_faulted: common.include_faulted,
         agent_hw,
         hand_hw: None,
         mask_hw: vec![mask_hw],
@@ -159,7 +169,7 @@ pub fn run_predictor(args: &PredictorArgs) -> Result<predictor::Report, TrainErr
     let model = c.preset.predictor();
     let episodes = load_demos(
         &c.data,
-        &load_options(&cfg, model.image_size, model.mask_size),
+        &load_options(&cfg, c, model.image_size, model.mask_size),
     )?;
     let opts = predictor::Options {
         model,
@@ -195,7 +205,7 @@ pub fn run_policy(args: &PolicyArgs) -> Result<policy::Report, TrainError> {
     let (cfg, dev) = prepare(c)?;
     let (model, px) = c.preset.policy();
     let predictor_cfg = c.preset.predictor();
-    let mut options = load_options(&cfg, (px, px), predictor_cfg.mask_size);
+    let mut options = load_options(&cfg, c, (px, px), predictor_cfg.mask_size);
     options.hand_hw = Some((px, px));
     options.embodiment = Some(Embodiment::Robot);
     let episodes = load_demos(&c.data, &options)?;

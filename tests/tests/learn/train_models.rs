@@ -79,6 +79,9 @@ fn episodes(n: usize, agent_px: usize, hand_px: Option<usize>) -> Vec<Episode> {
                     success: true,
                     action_dt_ms: 100.0,
                     h_e: 4,
+                    labels: flowrt_learn::meta::Labels::Planned,
+                    convention: flowrt_learn::demos::expert::CONVENTION,
+                    fault: None,
                 },
                 steps,
             }
