@@ -63,6 +63,11 @@ enum Command {
     },
     /// Record demonstrations in the synthetic world (robot: a scripted expert drives the servo).
     Demos(demos::DemosOptions),
+    /// Drive the arm from a SpaceMouse or the keyboard and record robot demos (button 2 or
+    /// Enter starts and stops an episode, button 1 or space toggles the gripper).
+    Teleop(flowrt_learn::teleop::TeleopArgs),
+    /// Record human demos from the cameras (no robot): Enter starts and stops an episode.
+    Record(flowrt_learn::record::RecordArgs),
     /// Train the flow predictor or the policy on demo episodes.
     Train {
         #[command(subcommand)]
@@ -152,6 +157,8 @@ fn main() -> ExitCode {
         }
         Command::Episode { action } => ("episode", episode(action)),
         Command::Demos(options) => ("demos", demos::run(&options).map(drop)),
+        Command::Teleop(args) => ("teleop", teleop(&args)),
+        Command::Record(args) => ("record", record(&args)),
         Command::Train { model } => ("train", train_and_print(&model)),
         // These errors say their causes themselves.
         Command::Eval(args) => ("eval", eval::main(args).map_err(|e| anyhow::anyhow!("{e}"))),
@@ -233,6 +240,34 @@ fn recover(file: &Path, out: &Path) -> anyhow::Result<()> {
         stats.skipped_bytes
     );
     Ok(())
+}
+
+/// Teleoperates; a lost input device is a failure (the arm was stopped), after the summary.
+fn teleop(args: &flowrt_learn::teleop::TeleopArgs) -> anyhow::Result<()> {
+    let report = flowrt_learn::teleop::run(args)?;
+    print_saved(&report.saved);
+    match report.lost {
+        Some(why) => anyhow::bail!("the input device was lost ({why}); the arm was stopped"),
+        None => Ok(()),
+    }
+}
+
+fn record(args: &flowrt_learn::record::RecordArgs) -> anyhow::Result<()> {
+    print_saved(&flowrt_learn::record::run(args)?);
+    Ok(())
+}
+
+/// One line per demo written, for scripts.
+fn print_saved(saved: &[flowrt_learn::teleop::episodes::Saved]) {
+    for s in saved {
+        println!(
+            "{} kept_s={:.2} recorded_s={:.2}{}",
+            s.path.display(),
+            s.kept_s,
+            s.recorded_s,
+            s.fault.as_ref().map_or(String::new(), |f| format!(" fault={f:?}"))
+        );
+    }
 }
 
 /// Runs a training and prints its report as JSON.

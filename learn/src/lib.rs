@@ -15,6 +15,8 @@ pub mod human;
 pub mod human_masks;
 mod mask;
 pub mod meta;
+pub mod record;
+pub mod teleop;
 pub mod train;
 
 pub use dataset::{DatasetError, Episode, LoadOptions, Step, load};

@@ -5,5 +5,6 @@ mod demos_human;
 mod demos_robot;
 mod eval_rollout;
 mod eval_success;
+mod teleop;
 mod train_cli;
 mod train_models;

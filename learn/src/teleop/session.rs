@@ -1,0 +1,446 @@
+//! `flowrt teleop`: the deployment with a teleoperator in the models' place. The services run
+//! as `flowrt up` runs them (flowrt-ursim or the real arm, the servo, the cameras, the recorder
+//! taking episodes on command); this process reads the input device, shapes its velocity and
+//! answers every one of the servo's requests with a chunk, so the workspace box, the step
+//! limits, the watchdogs and every fault rule of a policy run apply to a person's hand too.
+
+use std::io::IsTerminal;
+use std::path::{Path, PathBuf};
+use std::time::{Duration, Instant};
+
+use anyhow::Context;
+use flowrt_runtime::bus::{Bus, Publisher, Subscriber};
+use flowrt_runtime::lifecycle::Stop;
+use flowrt_runtime::motion::{TcpPose, TcpTwist};
+use flowrt_runtime::msg::{
+    ActionChunk, EventKind, InferRequest, ProducerTiming, Reason, RobotState, ServoEvent, topic,
+};
+use flowrt_runtime::time::now_ns;
+use flowrt_up::{Background, Plan, SupervisorOptions, default_log_dir, own_dir};
+use flowrt_world::Task;
+use rt_config::{Config, Episodes as RecorderEpisodes};
+
+use super::chunk::ChunkShape;
+use super::episodes::{Episodes, Saved};
+use super::input::{Command, Event, Input};
+use super::mapping::Mapping;
+use super::shaping::Shaping;
+use crate::{Embodiment, EpisodeMeta, Labels, instruction};
+
+/// The control loop's period: input drained, velocity shaped, requests answered.
+const TICK: Duration = Duration::from_millis(5);
+/// How long the services may take to come up on a loaded 2-core machine.
+const START_TIMEOUT: Duration = Duration::from_secs(240);
+/// A chunk is sent unasked when no request came for this long (a request sent before this
+/// process subscribed would otherwise be missed).
+const UNASKED_AFTER: Duration = Duration::from_millis(800);
+
+/// What `flowrt teleop` was asked for.
+#[derive(Debug, Clone, clap::Args)]
+pub struct TeleopArgs {
+    /// The paper's task number (1-5): recorded with each episode, with its instruction.
+    #[arg(long)]
+    pub task: u32,
+    /// Directory the demo episodes go to (created).
+    #[arg(long)]
+    pub out: PathBuf,
+    /// The deployment (default: the embedded one, a simulated UR5e).
+    #[arg(long, value_name = "FILE")]
+    pub config: Option<PathBuf>,
+    /// `auto`, `keyboard`, `spacenav`, or an event device (or a pipe of its records); default
+    /// `[teleop] device`.
+    #[arg(long)]
+    pub device: Option<String>,
+    /// The instruction recorded with each episode (default: the paper's for the task).
+    #[arg(long)]
+    pub instruction: Option<String>,
+    /// Stop after this many seconds (default: until Ctrl-C or `q`).
+    #[arg(long)]
+    pub seconds: Option<f64>,
+    /// Where the services' logs go (default: $XDG_STATE_HOME/flowrt/up/<UTC time>).
+    #[arg(long, value_name = "DIR")]
+    pub log_dir: Option<PathBuf>,
+}
+
+/// How a session ended.
+#[derive(Debug, Clone, PartialEq)]
+pub struct TeleopReport {
+    pub saved: Vec<Saved>,
+    /// Why the input device went away, if it did (the arm was stopped).
+    pub lost: Option<String>,
+    pub chunks: u64,
+}
+
+/// Runs a teleoperation session.
+pub fn run(args: &TeleopArgs) -> anyhow::Result<TeleopReport> {
+    let base = Config::load(args.config.as_deref())?;
+    let task = Task::try_from(args.task)?;
+    let device = args
+        .device
+        .clone()
+        .unwrap_or_else(|| base.teleop.device.clone());
+    // The device first: a missing one fails before anything moves.
+    let input = crate::teleop::open_device(&device, &base.teleop)
+    .with_context(|| format!("cannot open the teleop device {device:?}"))?;
+    let stamp = crate::teleop::utc_stamp();
+    let staging = args.out.join(format!(".recording-{stamp}"));
+    let cfg = session_config(&base, task, args.instruction.as_deref(), &staging)?;
+    let log_dir = args.log_dir.clone().unwrap_or_else(default_log_dir);
+    let run_dir = tempfile::Builder::new()
+        .prefix("flowrt-teleop-")
+        .tempdir()?;
+    let services = start_services(&cfg, run_dir.path(), &log_dir, |name| {
+        !matches!(name, "predictor" | "policy")
+    })?;
+    eprintln!(
+        "flowrt teleop: {} drives the arm; services log to {}",
+        input.name(),
+        log_dir.display()
+    );
+    let bus = Bus::builder()
+        .namespace(&cfg.bus.namespace)
+        .name("flowrt-teleop")
+        .create()?;
+    let describe = EpisodeMeta {
+        path: PathBuf::new(),
+        task: args.task,
+        scenario: "teleop".into(),
+        seed: 0,
+        embodiment: Embodiment::Robot,
+        behavior: "teleop".into(),
+        instruction: cfg.predictor.instruction.clone(),
+        success: true,
+        action_dt_ms: cfg.cadence.action_dt_ms,
+        h_e: cfg.cadence.h_e,
+        labels: Labels::Executed,
+        convention: (cfg.robot.action_frame, cfg.robot.rotation),
+        fault: None,
+    };
+    let prefix = format!("task{}-robot-teleop-{stamp}", args.task);
+    let episodes = Episodes::new(
+        &bus,
+        &staging,
+        &args.out,
+        prefix,
+        describe,
+        cfg.teleop.clone(),
+    )?;
+    let mut session = Session::new(&cfg, &bus, input, episodes)?;
+    let outcome = session.drive(&services, args.seconds.map(Duration::from_secs_f64));
+    let Session {
+        episodes, chunks, ..
+    } = session;
+    // Whatever ended the loop, the open episode is written and the arm stopped.
+    let saved = episodes.finish();
+    let stopped = services.stop();
+    let lost = outcome?;
+    let saved = saved?;
+    stopped?;
+    let _ = std::fs::remove_dir(&staging);
+    Ok(TeleopReport {
+        saved,
+        lost,
+        chunks,
+    })
+}
+
+/// `base` as a teleoperation runs it: chunks at the teleop cadence, episodes on command into
+/// `staging`, the task and instruction of the demos.
+fn session_config(
+    base: &Config,
+    task: Task,
+    instruction_text: Option<&str>,
+    staging: &Path,
+) -> anyhow::Result<Config> {
+    let mut cfg = base.clone();
+    cfg.cadence.h_e = cfg.teleop.h_e;
+    cfg.world.task = u32::from(task.number());
+    cfg.recorder.enabled = true;
+    cfg.recorder.episodes = RecorderEpisodes::Commanded;
+    cfg.recorder.directory = staging.display().to_string();
+    cfg.predictor.instruction = instruction_text.unwrap_or(instruction(task)).to_owned();
+    // Read back as the services will: a contradiction shows here.
+    Config::from_toml_str(&cfg.to_toml(), "the teleop session's configuration")
+        .map_err(|e| anyhow::anyhow!("{e}"))
+}
+
+/// The services of `cfg` that `keep` names (the teleoperator replaces the models), started
+/// and ready, logging into `log_dir`.
+pub(crate) fn start_services(
+    cfg: &Config,
+    run_dir: &Path,
+    log_dir: &Path,
+    keep: impl Fn(&str) -> bool,
+) -> anyhow::Result<Background> {
+    let mut plan = Plan::for_config(cfg);
+    plan.services.retain(|s| keep(s.name));
+    flowrt_up::service_binaries(cfg, &plan)?;
+    let config = run_dir.join("flowrt.toml");
+    std::fs::write(&config, cfg.to_toml())?;
+    std::fs::create_dir_all(log_dir)
+        .with_context(|| format!("cannot create the log directory {}", log_dir.display()))?;
+    let options = SupervisorOptions {
+        config,
+        bin_dir: own_dir()?,
+        run_dir: run_dir.to_owned(),
+        duration: None,
+        logs: Some(log_dir.to_owned()),
+        status_line: false,
+    };
+    let services = Background::start(&plan, options)?;
+    let since = Instant::now();
+    while !services.ready() {
+        if services.ended() {
+            return Err(services.failure("during start-up"));
+        }
+        if since.elapsed() > START_TIMEOUT {
+            anyhow::bail!(
+                "the services did not come up within {} s",
+                START_TIMEOUT.as_secs()
+            );
+        }
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    Ok(services)
+}
+
+/// The loop's state.
+struct Session {
+    input: Input,
+    episodes: Episodes,
+    mapping: Mapping,
+    shaping: Shaping,
+    shape: ChunkShape,
+    state: Subscriber<RobotState>,
+    requests: Subscriber<InferRequest>,
+    events: Subscriber<ServoEvent>,
+    actions: Publisher<ActionChunk>,
+    dt_ns: u64,
+    axes: [f64; 6],
+    gripper_m: Option<f64>,
+    gripper_range_m: (f64, f64),
+    chunks: u64,
+    last_chunk: Option<Instant>,
+}
+
+impl Session {
+    fn new(cfg: &Config, bus: &Bus, input: Input, episodes: Episodes) -> anyhow::Result<Self> {
+        Ok(Self {
+            input,
+            episodes,
+            mapping: Mapping::new(&cfg.teleop),
+            shaping: Shaping::new(&cfg.servo),
+            shape: ChunkShape::new(cfg),
+            state: bus.subscriber(topic::ROBOT_STATE).create()?,
+            requests: bus.subscriber(topic::INFER_REQUEST).create()?,
+            events: bus.subscriber(topic::SERVO_EVENTS).create()?,
+            actions: bus.publisher(topic::ACTIONS).create()?,
+            dt_ns: cfg.cadence.action_dt_ns(),
+            axes: [0.0; 6],
+            gripper_m: None,
+            gripper_range_m: (cfg.servo.gripper_min_m, cfg.servo.gripper_max_m),
+            chunks: 0,
+            last_chunk: None,
+        })
+    }
+
+    /// Runs until the time is up, a stop is asked for, or the device is lost (returned).
+    fn drive(
+        &mut self,
+        services: &Background,
+        seconds: Option<Duration>,
+    ) -> anyhow::Result<Option<String>> {
+        let stop = Stop::install()?;
+        let started = Instant::now();
+        let terminal = std::io::stderr().is_terminal();
+        let status_every = Duration::from_secs(if terminal { 1 } else { 5 });
+        let mut last_status = Instant::now();
+        let mut state = None;
+        loop {
+            if stop.requested() || seconds.is_some_and(|s| started.elapsed() >= s) {
+                return Ok(None);
+            }
+            if services.ended() {
+                anyhow::bail!("the services stopped (a service failed; its log says why)");
+            }
+            if let Some(s) = self.state.latest()? {
+                state = Some(*s);
+            }
+            match self.take_input()? {
+                Flow::Go => {}
+                Flow::Quit => return Ok(None),
+                Flow::Lost(why) => {
+                    self.shaping.halt();
+                    if let Some(s) = &state {
+                        // A chunk at rest at once, rather than the current chunk's tail.
+                        self.answer(s, 0)?;
+                    }
+                    self.episodes.fault(&format!("input device lost: {why}"));
+                    self.report(started, terminal);
+                    eprintln!(
+                        "\nflowrt teleop: the input device is gone ({why}); the arm was stopped"
+                    );
+                    return Ok(Some(why));
+                }
+            }
+            self.servo_events()?;
+            print_written("teleop", &mut self.episodes);
+            if let Some(s) = state {
+                let tool = TcpPose::from_ur(s.tcp_pose);
+                let wanted = self.mapping.twist(&self.axes, &tool);
+                self.shaping.step(&wanted, TICK.as_secs_f64());
+                let mut request = None;
+                while let Some(r) = self.requests.receive()? {
+                    request = Some(r.seq);
+                }
+                let unasked = self.last_chunk.is_none_or(|t| t.elapsed() >= UNASKED_AFTER);
+                if request.is_some() || unasked {
+                    self.answer(&s, request.unwrap_or(0))?;
+                }
+            }
+            if last_status.elapsed() >= status_every {
+                last_status = Instant::now();
+                self.report(started, terminal);
+            }
+            std::thread::sleep(TICK);
+        }
+    }
+
+    /// Takes every waiting input event.
+    fn take_input(&mut self) -> anyhow::Result<Flow> {
+        loop {
+            let event = match self.input.try_recv() {
+                Ok(Some(e)) => e,
+                Ok(None) => return Ok(Flow::Go),
+                Err(e) => return Ok(Flow::Lost(e.to_string())),
+            };
+            match event {
+                Event::Axes(a) => self.axes = a,
+                Event::Button {
+                    index: 0,
+                    pressed: true,
+                } => {
+                    let (closed, open) = self.gripper_range_m;
+                    let now = self.gripper_m.unwrap_or(open);
+                    self.gripper_m = Some(if now > 0.5 * (closed + open) {
+                        closed
+                    } else {
+                        open
+                    });
+                }
+                Event::Button {
+                    index: 1,
+                    pressed: true,
+                } => {
+                    self.episodes.toggle()?;
+                }
+                Event::Button { .. } => {}
+                Event::Command(Command::Discard) => match self.episodes.discard_last()? {
+                    Some(to) => eprintln!("\nflowrt teleop: discarded, moved to {}", to.display()),
+                    None => eprintln!("\nflowrt teleop: no saved episode to discard"),
+                },
+                Event::Command(Command::Quit) => return Ok(Flow::Quit),
+                Event::Lost(why) => return Ok(Flow::Lost(why)),
+            }
+        }
+    }
+
+    /// Publishes the chunk of the shaped velocity observed at `state`, answering `request_seq`.
+    fn answer(&mut self, state: &RobotState, request_seq: u64) -> anyhow::Result<()> {
+        let start_ns = now_ns();
+        let gripper_m = *self
+            .gripper_m
+            .get_or_insert(state.gripper_target_m.max(0.0));
+        let mut chunk = ActionChunk {
+            chunk_id: self.chunks + 1,
+            t_obs_ns: state.host_ns,
+            dt_ns: self.dt_ns,
+            ..ActionChunk::default()
+        };
+        for a in self.shape.actions(state, &self.shaping.twist(), gripper_m) {
+            chunk.push(a)?;
+        }
+        chunk.timing = ProducerTiming {
+            request_seq,
+            start_ns,
+            end_ns: now_ns(),
+        };
+        self.actions.send(chunk)?;
+        self.chunks += 1;
+        self.last_chunk = Some(Instant::now());
+        Ok(())
+    }
+
+    /// A servo fault marks the open episode: training skips it unless asked.
+    fn servo_events(&mut self) -> anyhow::Result<()> {
+        while let Some(e) = self.events.receive()? {
+            if EventKind::try_from(e.kind) == Ok(EventKind::Fault) {
+                let reason =
+                    Reason::try_from(e.reason).map_or_else(|u| u.to_string(), |r| format!("{r:?}"));
+                self.episodes.fault(&format!("servo fault {reason}"));
+                eprintln!("\nflowrt teleop: servo fault: {reason}");
+            }
+        }
+        Ok(())
+    }
+
+    fn report(&self, started: Instant, in_place: bool) {
+        let twist = self.shaping.twist();
+        let line = status_line(
+            started.elapsed().as_secs_f64(),
+            &self.episodes.status(),
+            self.input.name(),
+            self.input.rate_hz(),
+            self.chunks,
+            &twist,
+            self.gripper_m,
+        );
+        if in_place {
+            eprint!("\r\x1b[2K{line}");
+        } else {
+            eprintln!("{line}");
+        }
+    }
+}
+
+/// Says which demos were written since the last look, or why one was not.
+pub(crate) fn print_written(command: &str, episodes: &mut Episodes) {
+    for written in episodes.written() {
+        match written {
+            Ok(s) => eprintln!(
+                "\nflowrt {command}: episode {} saved: {} ({:.1} s kept of {:.1} s{})",
+                s.number,
+                s.path.display(),
+                s.kept_s,
+                s.recorded_s,
+                s.fault.as_ref().map_or(String::new(), |f| format!("; fault: {f}"))
+            ),
+            Err(e) => eprintln!("\nflowrt {command}: {e:#}"),
+        }
+    }
+}
+
+/// What the input asks of the loop.
+enum Flow {
+    Go,
+    Quit,
+    Lost(String),
+}
+
+/// The one-line status: time, the episode, the input's rate, the chunks, the tool's speed.
+fn status_line(
+    elapsed_s: f64,
+    episode: &str,
+    device: &str,
+    input_hz: f64,
+    chunks: u64,
+    twist: &TcpTwist,
+    gripper_m: Option<f64>,
+) -> String {
+    format!(
+        "[{elapsed_s:6.1} s] {episode} | {device} {input_hz:.0} ev/s | chunks {chunks} | tool {:.3} m/s {:.2} rad/s | gripper {}",
+        twist.linear_m_s.length(),
+        twist.angular_rad_s.length(),
+        gripper_m.map_or("-".to_owned(), |g| format!("{:.0} mm", g * 1e3))
+    )
+}
