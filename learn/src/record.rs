@@ -125,6 +125,11 @@ pub fn run(args: &RecordArgs) -> anyhow::Result<Vec<Saved>> {
                     }
                 }
                 Event::Command(Command::Quit) => break 'session,
+                // The device only starts and stops episodes: with a time limit the recording
+                // goes on without it.
+                Event::Lost(why) if args.seconds.is_some() => {
+                    eprintln!("\nflowrt record: {why}; recording on until --seconds");
+                }
                 Event::Lost(why) => {
                     eprintln!("\nflowrt record: {why}; stopping");
                     break 'session;

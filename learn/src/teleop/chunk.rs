@@ -29,9 +29,10 @@ pub struct ChunkShape {
     /// chunk being rejected.
     box_min_m: DVec3,
     box_max_m: DVec3,
-    /// The commanded pose is where a chunk continues from while it is this close to the measured
-    /// one, m; further (a stalled arm) it starts from the measured pose.
-    follow_m: f64,
+    /// A chunk continues from the commanded pose, at most this far ahead of the measured one,
+    /// m: the first action (from the measured anchor) must stay inside the servo's step limit
+    /// while the arm trails its command (flowrt-ursim by about 2 cm at 0.1 m/s).
+    lead_m: f64,
 }
 
 /// Kept between the waypoints and the workspace box's walls, m.
@@ -51,7 +52,8 @@ impl ChunkShape {
             convention: (cfg.robot.action_frame, cfg.robot.rotation),
             box_min_m: DVec3::from_array(s.workspace_min_m) + margin,
             box_max_m: DVec3::from_array(s.workspace_max_m) - margin,
-            follow_m: 0.5 * s.max_step_m,
+            lead_m: 0.8 * (s.max_step_m - cfg.teleop.max_lin_m_s * cfg.cadence.action_dt_ms * 1e-3)
+                .max(0.0),
         }
     }
 
@@ -65,13 +67,39 @@ impl ChunkShape {
         twist: &TcpTwist,
         gripper_m: f64,
     ) -> Vec<[f64; ACTION_DIM]> {
+        self.shaped(state, twist, gripper_m, self.dt_s * self.h_e as f64)
+    }
+
+    /// A chunk that brakes from `twist` at once: the last one when the device is gone.
+    pub fn braking(
+        &self,
+        state: &RobotState,
+        twist: &TcpTwist,
+        gripper_m: f64,
+    ) -> Vec<[f64; ACTION_DIM]> {
+        self.shaped(state, twist, gripper_m, 0.0)
+    }
+
+    /// `twist` held for `cruise_s`, then braked to rest.
+    fn shaped(
+        &self,
+        state: &RobotState,
+        twist: &TcpTwist,
+        gripper_m: f64,
+        cruise_s: f64,
+    ) -> Vec<[f64; ACTION_DIM]> {
         let measured = TcpPose::from_ur(state.tcp_pose);
-        let commanded = TcpPose::from_ur(state.target_pose);
-        let follows = state.target_pose.iter().any(|v| *v != 0.0)
-            && measured.distance(&commanded).0 <= self.follow_m;
-        let start = if follows { commanded } else { measured };
+        let start = if state.target_pose.iter().any(|v| *v != 0.0) {
+            let commanded = TcpPose::from_ur(state.target_pose);
+            let lead = (commanded.position_m - measured.position_m).clamp_length_max(self.lead_m);
+            TcpPose {
+                position_m: measured.position_m + lead,
+                orientation: commanded.orientation,
+            }
+        } else {
+            measured
+        };
         let mut at = measured;
-        let cruise_s = self.dt_s * self.h_e as f64;
         (1..=self.h_a)
             .map(|k| {
                 let t_s = self.dt_s * k as f64;
@@ -149,6 +177,37 @@ mod tests {
         let rest = 0.015 + 0.05 * 0.05 / (2.0 * brake);
         assert!((w[1].x - rest).abs() < 1e-9, "{w:?}");
         assert!(w[2..].iter().all(|p| (p.x - rest).abs() < 1e-9));
+    }
+
+    #[test]
+    fn the_lead_over_a_trailing_arm_is_capped_inside_the_step_limit() {
+        let cfg = Config::default();
+        let shape = ChunkShape::new(&cfg);
+        // Commanded 5 cm ahead of where the arm is.
+        let s = state([0.0, -0.5, 0.2], [0.05, -0.5, 0.2]);
+        let twist = TcpTwist {
+            linear_m_s: DVec3::new(cfg.teleop.max_lin_m_s, 0.0, 0.0),
+            angular_rad_s: DVec3::ZERO,
+        };
+        let chunk = shape.actions(&s, &twist, 0.02);
+        let first = DVec3::new(chunk[0][0], chunk[0][1], chunk[0][2]).length();
+        assert!(first < cfg.servo.max_step_m, "{first} m");
+        assert!(first > 0.8 * cfg.servo.max_step_m, "{first} m: the lead was kept");
+    }
+
+    #[test]
+    fn a_braking_chunk_brakes_from_its_first_action() {
+        let cfg = Config::default();
+        let shape = ChunkShape::new(&cfg);
+        let s = state([0.0, -0.5, 0.2], [0.0, -0.5, 0.2]);
+        let twist = TcpTwist {
+            linear_m_s: DVec3::new(0.1, 0.0, 0.0),
+            angular_rad_s: DVec3::ZERO,
+        };
+        let w = waypoints(&shape, &s, &shape.braking(&s, &twist, 0.02));
+        // 0.1 m/s at 1.5 m/s² stops after 3.3 mm, within the first period.
+        let rest = 0.1 * 0.1 / (2.0 * 0.5 * cfg.servo.max_lin_acc_m_s2);
+        assert!(w.iter().all(|p| (p.x - rest).abs() < 1e-9), "{w:?}");
     }
 
     #[test]

@@ -13,7 +13,7 @@ use flowrt_runtime::bus::{Bus, Publisher, Subscriber};
 use flowrt_runtime::lifecycle::Stop;
 use flowrt_runtime::motion::{TcpPose, TcpTwist};
 use flowrt_runtime::msg::{
-    ActionChunk, EventKind, InferRequest, ProducerTiming, Reason, RobotState, ServoEvent, topic,
+    ACTION_DIM, ActionChunk, EventKind, InferRequest, ProducerTiming, Reason, RobotState, ServoEvent, topic,
 };
 use flowrt_runtime::time::now_ns;
 use flowrt_up::{Background, Plan, SupervisorOptions, default_log_dir, own_dir};
@@ -270,11 +270,11 @@ impl Session {
                 Flow::Go => {}
                 Flow::Quit => return Ok(None),
                 Flow::Lost(why) => {
-                    self.shaping.halt();
                     if let Some(s) = &state {
-                        // A chunk at rest at once, rather than the current chunk's tail.
-                        self.answer(s, 0)?;
+                        // Braking at once, rather than after the current chunk's cruise.
+                        self.answer(s, 0, ChunkShape::braking)?;
                     }
+                    self.shaping.halt();
                     self.episodes.fault(&format!("input device lost: {why}"));
                     self.report(started, terminal);
                     eprintln!(
@@ -295,7 +295,7 @@ impl Session {
                 }
                 let unasked = self.last_chunk.is_none_or(|t| t.elapsed() >= UNASKED_AFTER);
                 if request.is_some() || unasked {
-                    self.answer(&s, request.unwrap_or(0))?;
+                    self.answer(&s, request.unwrap_or(0), ChunkShape::actions)?;
                 }
             }
             if last_status.elapsed() >= status_every {
@@ -345,8 +345,14 @@ impl Session {
         }
     }
 
-    /// Publishes the chunk of the shaped velocity observed at `state`, answering `request_seq`.
-    fn answer(&mut self, state: &RobotState, request_seq: u64) -> anyhow::Result<()> {
+    /// Publishes the chunk `shape` makes of the shaped velocity observed at `state`, answering
+    /// `request_seq`.
+    fn answer(
+        &mut self,
+        state: &RobotState,
+        request_seq: u64,
+        shape: fn(&ChunkShape, &RobotState, &TcpTwist, f64) -> Vec<[f64; ACTION_DIM]>,
+    ) -> anyhow::Result<()> {
         let start_ns = now_ns();
         let gripper_m = *self
             .gripper_m
@@ -357,7 +363,7 @@ impl Session {
             dt_ns: self.dt_ns,
             ..ActionChunk::default()
         };
-        for a in self.shape.actions(state, &self.shaping.twist(), gripper_m) {
+        for a in shape(&self.shape, state, &self.shaping.twist(), gripper_m) {
             chunk.push(a)?;
         }
         chunk.timing = ProducerTiming {

@@ -5,6 +5,7 @@ mod demos_human;
 mod demos_robot;
 mod eval_rollout;
 mod eval_success;
+mod record_human;
 mod teleop;
 mod train_cli;
 mod train_models;
