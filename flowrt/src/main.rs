@@ -19,6 +19,7 @@ Examples:
   flowrt config check my.toml                 validate a deployment file
   flowrt episode info recordings/*.mcap       summarise recordings
   flowrt demos --task 1 --episodes 20 --out demos/task1
+  flowrt label demos/real/*.mcap              click the task objects' masks in the browser
   flowrt train policy --data demos/task1 --predictor p.safetensors --out policy.safetensors
   flowrt eval --policy policy.safetensors --task 1 --scenario seen --episodes 20";
 
@@ -68,6 +69,8 @@ enum Command {
     Teleop(flowrt_learn::teleop::TeleopArgs),
     /// Record human demos from the cameras (no robot): Enter starts and stops an episode.
     Record(flowrt_learn::record::RecordArgs),
+    /// Label the objects of demo episodes in the browser: clicks, propagated, saved as masks.
+    Label(flowrt_learn::label::cli::LabelArgs),
     /// Train the flow predictor or the policy on demo episodes.
     Train {
         #[command(subcommand)]
@@ -159,6 +162,7 @@ fn main() -> ExitCode {
         Command::Demos(options) => ("demos", demos::run(&options).map(drop)),
         Command::Teleop(args) => ("teleop", teleop(&args)),
         Command::Record(args) => ("record", record(&args)),
+        Command::Label(args) => ("label", flowrt_learn::label::cli::main(&args)),
         Command::Train { model } => ("train", train_and_print(&model)),
         // These errors say their causes themselves.
         Command::Eval(args) => ("eval", eval::main(args).map_err(|e| anyhow::anyhow!("{e}"))),

@@ -13,6 +13,7 @@ pub mod eval;
 mod executed;
 pub mod human;
 pub mod human_masks;
+pub mod label;
 mod mask;
 pub mod meta;
 pub mod record;

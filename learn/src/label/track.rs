@@ -1,0 +1,294 @@
+//! The default tracker: a seed mask carried frame to frame by dense optical flow, each warped
+//! mask then re-cut against the seed frame's colour models, so boundary errors do not add up.
+//!
+//! ```
+//! use flowrt_learn::label::{Mask, Rgb, Tracker, iou, track::FlowTracker};
+//! // A red square moving right 3 pixels a frame over a textured floor.
+//! let (w, h) = (96, 64);
+//! let frame = |t: usize| -> Vec<u8> {
+//!     (0..w * h).flat_map(|i| {
+//!         let (x, y) = (i % w, i / w);
+//!         let inside = (20 + 3 * t..44 + 3 * t).contains(&x) && (20..40).contains(&y);
+//!         if inside { [220, 30, 30] } else { [100 + ((x / 4 + y / 4) % 2 * 40) as u8, 110, 100] }
+//!     }).collect()
+//! };
+//! let frames: Vec<Vec<u8>> = (0..6).map(frame).collect();
+//! let rgb: Vec<Rgb> = frames.iter().map(|d| Rgb { width: w, height: h, data: d }).collect();
+//! let truth = |t: usize| Mask {
+//!     width: w,
+//!     height: h,
+//!     data: frames[t].chunks(3).map(|p| u8::from(p == [220, 30, 30])).collect(),
+//! };
+//! let masks = FlowTracker::default().propagate(&rgb, 0, &truth(0)).unwrap();
+//! assert!(iou(&masks[5], &truth(5)).unwrap() > 0.9);
+//! ```
+//!
+//! Each step: flow from the new frame back to the last labelled one ([`super::flow`]), the last
+//! mask sampled through it, and a graph cut ([`super::segment`]) over a band round the warped
+//! boundary, with the warped mask as a soft prior and everything beyond the band fixed to the
+//! background. The colour models come from the seed frame and its mask only, so a drifting
+//! mask cannot teach them its errors.
+
+use super::colour::{ColourModel, Samples};
+use super::cut::{Energy, cut};
+use super::flow::{FlowOptions, Grey, flow, sample};
+use super::raster::{Small, distance_inside, factor_for, grow_mask, regions, shrink, shrink_mask};
+use super::{LabelError, Mask, Rgb, Tracker, check_frame};
+
+/// Optical-flow propagation with colour refinement (see the module doc).
+#[derive(Debug, Clone)]
+pub struct FlowTracker {
+    /// Frames are box-averaged to at most this many pixels for flow and cut.
+    pub max_pixels: usize,
+    pub flow: FlowOptions,
+    /// Half width of the band round the warped boundary that the cut may move, working-grid cells.
+    pub band_cells: usize,
+    /// Strength of the warped mask as a prior, nats per cell at its most certain.
+    pub prior_nats: f32,
+    /// Smoothness weight of the cut, nats (as [`super::segment::ClickSegmenter::smoothness`]).
+    pub smoothness: f32,
+}
+
+impl Default for FlowTracker {
+    fn default() -> Self {
+        Self {
+            max_pixels: 320 * 240,
+            flow: FlowOptions::default(),
+            band_cells: 6,
+            prior_nats: 2.0,
+            smoothness: 12.0,
+        }
+    }
+}
+
+/// The seed frame's colour models: the mask, and the background near it plus the whole frame.
+fn models(small: &Small, seed: &[f32]) -> (ColourModel, ColourModel) {
+    let n = seed.len();
+    let outside: Vec<bool> = seed.iter().map(|&v| v < 0.5).collect();
+    let d_out = distance_inside(&outside, small.width, small.height);
+    let mut object = Samples::default();
+    let mut background = Samples::default();
+    object.add(&small.rgb, (0..n).filter(|&i| !outside[i]), 1.0);
+    background.add(
+        &small.rgb,
+        (0..n).filter(|&i| outside[i] && d_out[i] <= 12),
+        1.0,
+    );
+    background.add(&small.rgb, (0..n).filter(|&i| outside[i]), 1.0);
+    (object.model(), background.model())
+}
+
+impl FlowTracker {
+    /// `last`'s labels (fractions, working grid) carried onto `next`'s grid and re-cut.
+    fn step(
+        &self,
+        next: &Small,
+        next_grey: &Grey,
+        last_grey: &Grey,
+        last: &[f32],
+        (object, background): (&ColourModel, &ColourModel),
+    ) -> Vec<f32> {
+        let (w, h) = (next.width, next.height);
+        let (u, v) = flow(next_grey, last_grey, &self.flow);
+        let warped: Vec<f32> = (0..w * h)
+            .map(|i| {
+                let (x, y) = ((i % w) as f32, (i / w) as f32);
+                sample(last, w, h, x + u[i], y + v[i])
+            })
+            .collect();
+        let inside: Vec<bool> = warped.iter().map(|&v| v >= 0.5).collect();
+        if !inside.iter().any(|&v| v) {
+            return vec![0.0; w * h];
+        }
+        let outside: Vec<bool> = inside.iter().map(|&v| !v).collect();
+        let d_out = distance_inside(&outside, w, h);
+        let band = self.band_cells as u32;
+        // Cut only the box round the band: the rest is background.
+        let (mut x0, mut y0, mut x1, mut y1) = (w, h, 0, 0);
+        for i in (0..w * h).filter(|&i| d_out[i] <= band) {
+            let (x, y) = (i % w, i / w);
+            (x0, y0, x1, y1) = (x0.min(x), y0.min(y), x1.max(x + 1), y1.max(y + 1));
+        }
+        let (cw, ch) = (x1 - x0, y1 - y0);
+        let at = |k: usize| (y0 + k / cw) * w + x0 + k % cw;
+        let crop = Small {
+            width: cw,
+            height: ch,
+            factor: next.factor,
+            rgb: (0..cw * ch).map(|k| next.rgb[at(k)]).collect(),
+        };
+        let prior: Vec<f32> = (0..cw * ch)
+            .map(|k| self.prior_nats * (2.0 * warped[at(k)] - 1.0))
+            .collect();
+        let hard: Vec<i8> = (0..cw * ch)
+            .map(|k| if d_out[at(k)] > band { -1 } else { 0 })
+            .collect();
+        let labels = cut(&Energy {
+            small: &crop,
+            object,
+            background,
+            prior: &prior,
+            hard: &hard,
+            smoothness: self.smoothness,
+        });
+        // Keep the regions the warped mask overlaps: stray bits of object colour in the band go.
+        let (id, count) = regions(&labels, cw, ch);
+        let mut keep = vec![false; count as usize + 1];
+        for k in 0..cw * ch {
+            if inside[at(k)] {
+                keep[id[k] as usize] = true;
+            }
+        }
+        keep[0] = false;
+        let mut out = vec![0.0; w * h];
+        for k in 0..cw * ch {
+            if keep[id[k] as usize] {
+                out[at(k)] = 1.0;
+            }
+        }
+        out
+    }
+}
+
+impl Tracker for FlowTracker {
+    fn propagate(
+        &mut self,
+        frames: &[Rgb<'_>],
+        seed: usize,
+        mask: &Mask,
+    ) -> Result<Vec<Mask>, LabelError> {
+        let Some(first) = frames.get(seed) else {
+            return Err(LabelError::Invalid(format!(
+                "seed frame {seed} is not among the {} frames",
+                frames.len()
+            )));
+        };
+        let (fw, fh) = (first.width, first.height);
+        for (i, f) in frames.iter().enumerate() {
+            check_frame(*f, &format!("frame {i}"))?;
+            if (f.width, f.height) != (fw, fh) {
+                return Err(LabelError::Invalid(format!(
+                    "frame {i} is {}x{} but the seed frame is {fw}x{fh}: an episode's frames share one size",
+                    f.width, f.height
+                )));
+            }
+        }
+        if (mask.width, mask.height, mask.data.len()) != (fw, fh, fw * fh) {
+            return Err(LabelError::Invalid(format!(
+                "the seed mask is {}x{} ({} bytes) but the frames are {fw}x{fh}",
+                mask.width,
+                mask.height,
+                mask.data.len()
+            )));
+        }
+        let factor = factor_for(fw, fh, self.max_pixels);
+        let small: Vec<Small> = frames.iter().map(|f| shrink(*f, factor)).collect();
+        let grey: Vec<Grey> = small
+            .iter()
+            .map(|s| Grey::from_rgb(s.width, s.height, &s.rgb))
+            .collect();
+        let seed_labels = shrink_mask(mask, &small[seed]);
+        let (object, background) = models(&small[seed], &seed_labels);
+        let mut out: Vec<Option<Mask>> = vec![None; frames.len()];
+        out[seed] = Some(mask.clone());
+        let order = [
+            (seed + 1..frames.len()).collect::<Vec<_>>(),
+            (0..seed).rev().collect(),
+        ];
+        for (direction, targets) in order.iter().enumerate() {
+            let mut last = seed_labels.clone();
+            for &t in targets {
+                let from = if direction == 0 { t - 1 } else { t + 1 };
+                last = self.step(
+                    &small[t],
+                    &grey[t],
+                    &grey[from],
+                    &last,
+                    (&object, &background),
+                );
+                let labels: Vec<u8> = last.iter().map(|&v| u8::from(v >= 0.5)).collect();
+                out[t] = Some(grow_mask(&labels, &small[t], fw, fh));
+            }
+        }
+        Ok(out.into_iter().flatten().collect())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::label::iou;
+
+    #[test]
+    fn a_mismatched_seed_is_an_error_naming_it() {
+        let data = vec![0u8; 8 * 8 * 3];
+        let f = Rgb {
+            width: 8,
+            height: 8,
+            data: &data,
+        };
+        let mask = Mask {
+            width: 8,
+            height: 8,
+            data: vec![0; 64],
+        };
+        let mut t = FlowTracker::default();
+        let e = t.propagate(&[f, f], 2, &mask).unwrap_err().to_string();
+        assert!(e.contains("seed frame 2"), "{e}");
+        let bad = Mask {
+            width: 4,
+            height: 8,
+            data: vec![0; 32],
+        };
+        let e = t.propagate(&[f, f], 0, &bad).unwrap_err().to_string();
+        assert!(e.contains("seed mask is 4x8"), "{e}");
+    }
+
+    #[test]
+    fn backwards_from_a_middle_seed_follows_the_object_too() {
+        // A blue disc moving diagonally over a checkerboard, 2.5 pixels a frame.
+        let (w, h) = (128, 96);
+        let centre = |t: usize| (30.0 + 2.5 * t as f32, 25.0 + 1.5 * t as f32);
+        let frames: Vec<Vec<u8>> = (0..12)
+            .map(|t| {
+                let (cx, cy) = centre(t);
+                (0..w * h)
+                    .flat_map(|i| {
+                        let (x, y) = ((i % w) as f32, (i / w) as f32);
+                        if (x - cx).powi(2) + (y - cy).powi(2) < 144.0 {
+                            [30, 40, 210]
+                        } else {
+                            let c = (((i % w) / 6 + (i / w) / 6) % 2 * 50) as u8;
+                            [110 + c, 105 + c, 95]
+                        }
+                    })
+                    .collect()
+            })
+            .collect();
+        let rgb: Vec<Rgb> = frames
+            .iter()
+            .map(|d| Rgb {
+                width: w,
+                height: h,
+                data: d,
+            })
+            .collect();
+        let truth = |t: usize| Mask {
+            width: w,
+            height: h,
+            data: frames[t]
+                .chunks(3)
+                .map(|p| u8::from(p == [30, 40, 210]))
+                .collect(),
+        };
+        let masks = FlowTracker::default()
+            .propagate(&rgb, 6, &truth(6))
+            .unwrap();
+        assert_eq!(masks.len(), 12);
+        assert_eq!(masks[6], truth(6));
+        for t in [0, 3, 9, 11] {
+            let score = iou(&masks[t], &truth(t)).unwrap();
+            assert!(score > 0.85, "frame {t}: IoU {score}");
+        }
+    }
+}
