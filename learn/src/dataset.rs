@@ -379,7 +379,11 @@ pub fn load_episode(meta: EpisodeMeta, options: &LoadOptions) -> Result<Episode,
         };
         let masks = match (&external, raw.labels.get(t)) {
             // An external tracker's masks (real demos) replace the recorded labels.
-            (Some(masks), _) => masks.masks(i, &options.mask_hw)?,
+            (Some(masks), _) => {
+                let frame = decode(&path, "agent", data)?;
+                let frame_wh = (frame.width as usize, frame.height as usize);
+                masks.masks(i, frame_wh, &options.mask_hw)?
+            }
             (None, Some(data)) => {
                 let img = decode(&path, "labels", data)?;
                 let (w, h) = (img.width as usize, img.height as usize);

@@ -33,15 +33,27 @@ impl ExternalMasks {
         self.dir.join(format!("{index:06}.png"))
     }
 
-    /// The mask of agent frame `index` at each of `sizes` (height, width), 0 or 1, resized as the
-    /// recorded labels are.
+    /// The mask of agent frame `index` (`frame_wh` pixels) at each of `sizes` (height, width), 0
+    /// or 1, resized as the recorded labels are. A mask must cover the frame's field of view: of
+    /// its size, or scaled with its aspect ratio kept.
     pub fn masks(
         &self,
         index: usize,
+        frame_wh: (usize, usize),
         sizes: &[(usize, usize)],
     ) -> Result<Vec<Vec<f32>>, DatasetError> {
         let path = self.path(index);
         let (mask, width, height) = read_mask(&path)?;
+        let aspect = |(w, h): (usize, usize)| w as f64 / h.max(1) as f64;
+        if (aspect((width, height)) / aspect(frame_wh) - 1.0).abs() > 0.01 {
+            return Err(DatasetError::Image {
+                path,
+                detail: format!(
+                    "the mask is {width}x{height} but its agent frame is {}x{}: a mask must cover the frame's field of view (write it at the frame's size; `flowrt label` does)",
+                    frame_wh.0, frame_wh.1
+                ),
+            });
+        }
         Ok(sizes
             .iter()
             .map(|&hw| task_mask(&mask, width, height, &[1], hw))
@@ -152,13 +164,29 @@ mod tests {
         assert!(ExternalMasks::find(&episode).is_none());
         std::fs::create_dir(dir.path().join("episode-0001.masks")).unwrap();
         let masks = ExternalMasks::find(&episode).unwrap();
-        let e = masks.masks(4, &[(8, 8)]).unwrap_err().to_string();
+        let e = masks.masks(4, (8, 8), &[(8, 8)]).unwrap_err().to_string();
         assert!(
             e.contains("000004.png") && e.contains("docs/demos.md"),
             "{e}"
         );
         std::fs::write(masks.path(0), b"not a png").unwrap();
-        let e = masks.masks(0, &[(8, 8)]).unwrap_err().to_string();
+        let e = masks.masks(0, (8, 8), &[(8, 8)]).unwrap_err().to_string();
         assert!(e.contains("000000.png") && e.contains("PNG"), "{e}");
+    }
+
+    #[test]
+    fn a_mask_of_another_shape_than_its_frame_is_refused_and_a_scaled_one_taken() {
+        let dir = tempfile::tempdir().unwrap();
+        let episode = dir.path().join("episode-0001.mcap");
+        std::fs::create_dir(dir.path().join("episode-0001.masks")).unwrap();
+        let masks = ExternalMasks::find(&episode).unwrap();
+        let grey = (png::ColorType::Grayscale, png::BitDepth::Eight);
+        write_png(&masks.path(0), (4, 4), grey, None, &[255; 16]);
+        let e = masks.masks(0, (640, 480), &[(8, 8)]).unwrap_err().to_string();
+        assert!(e.contains("000000.png") && e.contains("4x4") && e.contains("640x480"), "{e}");
+        // Half the frame's size, the same field of view.
+        write_png(&masks.path(1), (4, 3), grey, None, &[255; 12]);
+        let m = masks.masks(1, (640, 480), &[(3, 4)]).unwrap();
+        assert!(m[0].iter().all(|v| *v == 1.0));
     }
 }
