@@ -97,7 +97,7 @@ pub fn run(args: &RecordArgs) -> anyhow::Result<Vec<Saved>> {
         fault: None,
     };
     let prefix = format!("task{}-human-{stamp}", args.task);
-    let mut episodes = Episodes::new(&bus, &staging, &args.out, prefix, describe, cfg.teleop.clone())?;
+    let mut episodes = Episodes::new(&bus, &cfg, &args.out, prefix, describe)?;
     eprintln!(
         "flowrt record: {} starts and stops episodes; services log to {}",
         input.name(),

@@ -14,7 +14,7 @@ use flowrt_episode::Recording;
 use flowrt_runtime::bus::{Bus, Publisher};
 use flowrt_runtime::msg::{RecorderAction, RecorderCommand, topic};
 use flowrt_runtime::time::now_ns;
-use rt_config::Teleop;
+use rt_config::{Config, Teleop};
 
 use super::trim;
 use crate::{Embodiment, EpisodeMeta};
@@ -52,6 +52,8 @@ pub struct Episodes {
     prefix: String,
     describe: EpisodeMeta,
     trim: Teleop,
+    /// What an episode records, for the status line.
+    records: String,
     open: Option<Open>,
     last_number: u64,
     writing: Vec<JoinHandle<anyhow::Result<Saved>>>,
@@ -60,25 +62,31 @@ pub struct Episodes {
 
 impl Episodes {
     /// Episodes described by `describe` (its path is ignored), written to `out` with names
-    /// starting `prefix`, recorded by a recorder writing into `staging`.
+    /// starting `prefix`, recorded by the recorder of `cfg` (writing into its directory, the
+    /// staging one) and trimmed as `cfg.teleop` says.
     pub fn new(
         bus: &Bus,
-        staging: &Path,
+        cfg: &Config,
         out: &Path,
         prefix: String,
         describe: EpisodeMeta,
-        trim: Teleop,
     ) -> anyhow::Result<Self> {
+        let views_hz = f64::from(cfg.cameras.agent.fps) / f64::from(cfg.recorder.frame_every);
+        let records = match describe.embodiment {
+            Embodiment::Robot => format!("views at {views_hz:.0} Hz, robot state, chunks"),
+            Embodiment::Human => format!("views at {views_hz:.0} Hz"),
+        };
         std::fs::create_dir_all(out)
             .with_context(|| format!("cannot create the output directory {}", out.display()))?;
         Ok(Self {
             control: bus.publisher(topic::RECORDER_CONTROL).create()?,
             seq: 0,
-            staging: staging.to_owned(),
+            staging: PathBuf::from(&cfg.recorder.directory),
             out: out.to_owned(),
             prefix,
             describe,
-            trim,
+            trim: cfg.teleop.clone(),
+            records,
             open: None,
             last_number: 0,
             writing: Vec::new(),
@@ -210,9 +218,10 @@ impl Episodes {
     pub fn status(&self) -> String {
         match &self.open {
             Some(open) => format!(
-                "episode {} RECORDING {:.1} s{}",
+                "episode {} RECORDING {:.1} s ({}){}",
                 open.number,
                 open.started.elapsed().as_secs_f64(),
+                self.records,
                 open.fault
                     .as_ref()
                     .map_or(String::new(), |f| format!(" (fault: {f})"))

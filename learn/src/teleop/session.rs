@@ -117,14 +117,7 @@ pub fn run(args: &TeleopArgs) -> anyhow::Result<TeleopReport> {
         fault: None,
     };
     let prefix = format!("task{}-robot-teleop-{stamp}", args.task);
-    let episodes = Episodes::new(
-        &bus,
-        &staging,
-        &args.out,
-        prefix,
-        describe,
-        cfg.teleop.clone(),
-    )?;
+    let episodes = Episodes::new(&bus, &cfg, &args.out, prefix, describe)?;
     let mut session = Session::new(&cfg, &bus, input, episodes)?;
     let outcome = session.drive(&services, args.seconds.map(Duration::from_secs_f64));
     let Session {

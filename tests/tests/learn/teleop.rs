@@ -328,3 +328,33 @@ fn pty() -> (File, std::process::Stdio) {
     // SAFETY: both fds were just opened by openpty and are owned here alone.
     unsafe { (File::from_raw_fd(master), std::process::Stdio::from_raw_fd(slave)) }
 }
+
+#[test]
+fn a_malformed_event_stream_ends_the_session_naming_it_and_keeps_the_episode() {
+    let _one = flowrt_tests::exclusive();
+    let dir = tempfile::tempdir().unwrap();
+    let fifo = dir.path().join("spacemouse");
+    mkfifo(&fifo);
+    let out = dir.path().join("demos");
+    let (config, namespace, _) = deployment(dir.path());
+    let child = teleop(dir.path(), &config, fifo.to_str().unwrap(), &out)
+        .spawn()
+        .unwrap();
+    let mut child = KillOnDrop(child);
+    let mut mouse = SpaceMouse(File::options().write(true).open(&fifo).unwrap());
+    let bus = Bus::builder().namespace(&namespace).name("teleop_bad").create().unwrap();
+    let sub: Subscriber<RobotState> = bus.subscriber(topic::ROBOT_STATE).create().unwrap();
+    state(&sub, Duration::from_secs(240));
+    mouse.click_button_2();
+    mouse.hold([0, -FULL, 0, 0, 0, 0], Duration::from_millis(800));
+    // An event type no kernel sends (types stop at EV_MAX = 0x1f).
+    mouse.0.write_all(&record(0x7fff, 0, 1)).unwrap();
+    let status = child.0.wait().unwrap();
+    let err = std::fs::read_to_string(dir.path().join("teleop.err")).unwrap();
+    assert!(!status.success());
+    assert!(err.contains("malformed input_event"), "{err}");
+    let files = demos(&out);
+    assert_eq!(files.len(), 1, "the episode is kept: {err}");
+    let summary = Recording::open(&files[0]).unwrap().info().unwrap().summary;
+    assert!(summary.get("fault").is_some_and(|f| f.contains("malformed")), "{summary:?}");
+}
