@@ -46,7 +46,8 @@ pub fn executed(
         let Some(c) = chunks.iter().find(|c| c.id == id) else {
             continue;
         };
-        let (Some(anchor), Some(upto)) = (pose_at(c.t_obs_unix_ns), c.actions.get(..=index as usize))
+        let (Some(anchor), Some(upto)) =
+            (pose_at(c.t_obs_unix_ns), c.actions.get(..=index as usize))
         else {
             continue;
         };

@@ -52,8 +52,9 @@ impl ChunkShape {
             convention: (cfg.robot.action_frame, cfg.robot.rotation),
             box_min_m: DVec3::from_array(s.workspace_min_m) + margin,
             box_max_m: DVec3::from_array(s.workspace_max_m) - margin,
-            lead_m: 0.8 * (s.max_step_m - cfg.teleop.max_lin_m_s * cfg.cadence.action_dt_ms * 1e-3)
-                .max(0.0),
+            lead_m: 0.8
+                * (s.max_step_m - cfg.teleop.max_lin_m_s * cfg.cadence.action_dt_ms * 1e-3)
+                    .max(0.0),
         }
     }
 
@@ -192,7 +193,10 @@ mod tests {
         let chunk = shape.actions(&s, &twist, 0.02);
         let first = DVec3::new(chunk[0][0], chunk[0][1], chunk[0][2]).length();
         assert!(first < cfg.servo.max_step_m, "{first} m");
-        assert!(first > 0.8 * cfg.servo.max_step_m, "{first} m: the lead was kept");
+        assert!(
+            first > 0.8 * cfg.servo.max_step_m,
+            "{first} m: the lead was kept"
+        );
     }
 
     #[test]

@@ -4,14 +4,15 @@
 
 mod chunk;
 pub mod episodes;
+pub mod front;
 pub mod input;
 mod mapping;
 mod session;
 mod shaping;
 pub mod trim;
 
+pub(crate) use session::print_written;
 pub use session::{TeleopArgs, TeleopReport, run};
-pub(crate) use session::{print_written, start_services};
 
 /// Opens the device `device` names (`--device` or `[teleop] device`), with spacenavd's socket
 /// from `[teleop] spacenav_socket`.

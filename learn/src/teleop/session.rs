@@ -5,32 +5,28 @@
 //! limits, the watchdogs and every fault rule of a policy run apply to a person's hand too.
 
 use std::io::IsTerminal;
-use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant};
 
 use anyhow::Context;
-use flowrt_runtime::bus::{Bus, Publisher, Subscriber};
+use flowrt_runtime::bus::{Publisher, Subscriber};
 use flowrt_runtime::lifecycle::Stop;
 use flowrt_runtime::motion::{TcpPose, TcpTwist};
 use flowrt_runtime::msg::{
-    ACTION_DIM, ActionChunk, EventKind, InferRequest, ProducerTiming, Reason, RobotState, ServoEvent, topic,
+    ACTION_DIM, ActionChunk, EventKind, InferRequest, ProducerTiming, Reason, RobotState,
+    ServoEvent, topic,
 };
 use flowrt_runtime::time::now_ns;
-use flowrt_up::{Background, Plan, SupervisorOptions, default_log_dir, own_dir};
-use flowrt_world::Task;
-use rt_config::{Config, Episodes as RecorderEpisodes};
 
 use super::chunk::ChunkShape;
 use super::episodes::{Episodes, Saved};
+use super::front::{DemoArgs, Front};
 use super::input::{Command, Event, Input};
 use super::mapping::Mapping;
 use super::shaping::Shaping;
-use crate::{Embodiment, EpisodeMeta, Labels, instruction};
+use crate::Embodiment;
 
 /// The control loop's period: input drained, velocity shaped, requests answered.
 const TICK: Duration = Duration::from_millis(5);
-/// How long the services may take to come up on a loaded 2-core machine.
-const START_TIMEOUT: Duration = Duration::from_secs(240);
 /// A chunk is sent unasked when no request came for this long (a request sent before this
 /// process subscribed would otherwise be missed).
 const UNASKED_AFTER: Duration = Duration::from_millis(800);
@@ -38,28 +34,12 @@ const UNASKED_AFTER: Duration = Duration::from_millis(800);
 /// What `flowrt teleop` was asked for.
 #[derive(Debug, Clone, clap::Args)]
 pub struct TeleopArgs {
-    /// The paper's task number (1-5): recorded with each episode, with its instruction.
-    #[arg(long)]
-    pub task: u32,
-    /// Directory the demo episodes go to (created).
-    #[arg(long)]
-    pub out: PathBuf,
-    /// The deployment (default: the embedded one, a simulated UR5e).
-    #[arg(long, value_name = "FILE")]
-    pub config: Option<PathBuf>,
+    #[command(flatten)]
+    pub demo: DemoArgs,
     /// `auto`, `keyboard`, `spacenav`, or an event device (or a pipe of its records); default
     /// `[teleop] device`.
     #[arg(long)]
     pub device: Option<String>,
-    /// The instruction recorded with each episode (default: the paper's for the task).
-    #[arg(long)]
-    pub instruction: Option<String>,
-    /// Stop after this many seconds (default: until Ctrl-C or `q`).
-    #[arg(long)]
-    pub seconds: Option<f64>,
-    /// Where the services' logs go (default: $XDG_STATE_HOME/flowrt/up/<UTC time>).
-    #[arg(long, value_name = "DIR")]
-    pub log_dir: Option<PathBuf>,
 }
 
 /// How a session ended.
@@ -73,134 +53,35 @@ pub struct TeleopReport {
 
 /// Runs a teleoperation session.
 pub fn run(args: &TeleopArgs) -> anyhow::Result<TeleopReport> {
-    let base = Config::load(args.config.as_deref())?;
-    let task = Task::try_from(args.task)?;
+    let base = args.demo.base()?;
     let device = args
         .device
         .clone()
         .unwrap_or_else(|| base.teleop.device.clone());
     // The device first: a missing one fails before anything moves.
-    let input = crate::teleop::open_device(&device, &base.teleop)
-    .with_context(|| format!("cannot open the teleop device {device:?}"))?;
-    let stamp = crate::teleop::utc_stamp();
-    let staging = args.out.join(format!(".recording-{stamp}"));
-    let cfg = session_config(&base, task, args.instruction.as_deref(), &staging)?;
-    let log_dir = args.log_dir.clone().unwrap_or_else(default_log_dir);
-    let run_dir = tempfile::Builder::new()
-        .prefix("flowrt-teleop-")
-        .tempdir()?;
-    let services = start_services(&cfg, run_dir.path(), &log_dir, |name| {
+    let input = super::open_device(&device, &base.teleop)
+        .with_context(|| format!("cannot open the teleop device {device:?}"))?;
+    let front = Front::start("teleop", &base, &args.demo, Embodiment::Robot, |name| {
         !matches!(name, "predictor" | "policy")
     })?;
-    eprintln!(
-        "flowrt teleop: {} drives the arm; services log to {}",
-        input.name(),
-        log_dir.display()
-    );
-    let bus = Bus::builder()
-        .namespace(&cfg.bus.namespace)
-        .name("flowrt-teleop")
-        .create()?;
-    let describe = EpisodeMeta {
-        path: PathBuf::new(),
-        task: args.task,
-        scenario: "teleop".into(),
-        seed: 0,
-        embodiment: Embodiment::Robot,
-        behavior: "teleop".into(),
-        instruction: cfg.predictor.instruction.clone(),
-        success: true,
-        action_dt_ms: cfg.cadence.action_dt_ms,
-        h_e: cfg.cadence.h_e,
-        labels: Labels::Executed,
-        convention: (cfg.robot.action_frame, cfg.robot.rotation),
-        fault: None,
-    };
-    let prefix = format!("task{}-robot-teleop-{stamp}", args.task);
-    let episodes = Episodes::new(&bus, &cfg, &args.out, prefix, describe)?;
-    let mut session = Session::new(&cfg, &bus, input, episodes)?;
-    let outcome = session.drive(&services, args.seconds.map(Duration::from_secs_f64));
-    let Session {
-        episodes, chunks, ..
-    } = session;
+    eprintln!("flowrt teleop: {} drives the arm", input.name());
+    let mut session = Session::new(front, input)?;
+    let outcome = session.drive(args.demo.time_limit());
+    let chunks = session.chunks;
     // Whatever ended the loop, the open episode is written and the arm stopped.
-    let saved = episodes.finish();
-    let stopped = services.stop();
+    let saved = session.front.finish();
     let lost = outcome?;
-    let saved = saved?;
-    stopped?;
-    let _ = std::fs::remove_dir(&staging);
     Ok(TeleopReport {
-        saved,
+        saved: saved?,
         lost,
         chunks,
     })
 }
 
-/// `base` as a teleoperation runs it: chunks at the teleop cadence, episodes on command into
-/// `staging`, the task and instruction of the demos.
-fn session_config(
-    base: &Config,
-    task: Task,
-    instruction_text: Option<&str>,
-    staging: &Path,
-) -> anyhow::Result<Config> {
-    let mut cfg = base.clone();
-    cfg.cadence.h_e = cfg.teleop.h_e;
-    cfg.world.task = u32::from(task.number());
-    cfg.recorder.enabled = true;
-    cfg.recorder.episodes = RecorderEpisodes::Commanded;
-    cfg.recorder.directory = staging.display().to_string();
-    cfg.predictor.instruction = instruction_text.unwrap_or(instruction(task)).to_owned();
-    // Read back as the services will: a contradiction shows here.
-    Config::from_toml_str(&cfg.to_toml(), "the teleop session's configuration")
-        .map_err(|e| anyhow::anyhow!("{e}"))
-}
-
-/// The services of `cfg` that `keep` names (the teleoperator replaces the models), started
-/// and ready, logging into `log_dir`.
-pub(crate) fn start_services(
-    cfg: &Config,
-    run_dir: &Path,
-    log_dir: &Path,
-    keep: impl Fn(&str) -> bool,
-) -> anyhow::Result<Background> {
-    let mut plan = Plan::for_config(cfg);
-    plan.services.retain(|s| keep(s.name));
-    flowrt_up::service_binaries(cfg, &plan)?;
-    let config = run_dir.join("flowrt.toml");
-    std::fs::write(&config, cfg.to_toml())?;
-    std::fs::create_dir_all(log_dir)
-        .with_context(|| format!("cannot create the log directory {}", log_dir.display()))?;
-    let options = SupervisorOptions {
-        config,
-        bin_dir: own_dir()?,
-        run_dir: run_dir.to_owned(),
-        duration: None,
-        logs: Some(log_dir.to_owned()),
-        status_line: false,
-    };
-    let services = Background::start(&plan, options)?;
-    let since = Instant::now();
-    while !services.ready() {
-        if services.ended() {
-            return Err(services.failure("during start-up"));
-        }
-        if since.elapsed() > START_TIMEOUT {
-            anyhow::bail!(
-                "the services did not come up within {} s",
-                START_TIMEOUT.as_secs()
-            );
-        }
-        std::thread::sleep(Duration::from_millis(20));
-    }
-    Ok(services)
-}
-
 /// The loop's state.
 struct Session {
+    front: Front,
     input: Input,
-    episodes: Episodes,
     mapping: Mapping,
     shaping: Shaping,
     shape: ChunkShape,
@@ -217,10 +98,10 @@ struct Session {
 }
 
 impl Session {
-    fn new(cfg: &Config, bus: &Bus, input: Input, episodes: Episodes) -> anyhow::Result<Self> {
+    fn new(front: Front, input: Input) -> anyhow::Result<Self> {
+        let (cfg, bus) = (&front.cfg, &front.bus);
         Ok(Self {
             input,
-            episodes,
             mapping: Mapping::new(&cfg.teleop),
             shaping: Shaping::new(&cfg.servo),
             shape: ChunkShape::new(cfg),
@@ -234,15 +115,12 @@ impl Session {
             gripper_range_m: (cfg.servo.gripper_min_m, cfg.servo.gripper_max_m),
             chunks: 0,
             last_chunk: None,
+            front,
         })
     }
 
     /// Runs until the time is up, a stop is asked for, or the device is lost (returned).
-    fn drive(
-        &mut self,
-        services: &Background,
-        seconds: Option<Duration>,
-    ) -> anyhow::Result<Option<String>> {
+    fn drive(&mut self, seconds: Option<Duration>) -> anyhow::Result<Option<String>> {
         let stop = Stop::install()?;
         let started = Instant::now();
         let terminal = std::io::stderr().is_terminal();
@@ -253,7 +131,7 @@ impl Session {
             if stop.requested() || seconds.is_some_and(|s| started.elapsed() >= s) {
                 return Ok(None);
             }
-            if services.ended() {
+            if self.front.services_ended() {
                 anyhow::bail!("the services stopped (a service failed; its log says why)");
             }
             if let Some(s) = self.state.latest()? {
@@ -268,7 +146,9 @@ impl Session {
                         self.answer(s, 0, ChunkShape::braking)?;
                     }
                     self.shaping.halt();
-                    self.episodes.fault(&format!("input device lost: {why}"));
+                    self.front
+                        .episodes
+                        .fault(&format!("input device lost: {why}"));
                     self.report(started, terminal);
                     eprintln!(
                         "\nflowrt teleop: the input device is gone ({why}); the arm was stopped"
@@ -277,7 +157,7 @@ impl Session {
                 }
             }
             self.servo_events()?;
-            print_written("teleop", &mut self.episodes);
+            print_written("teleop", &mut self.front.episodes);
             if let Some(s) = state {
                 let tool = TcpPose::from_ur(s.tcp_pose);
                 let wanted = self.mapping.twist(&self.axes, &tool);
@@ -325,10 +205,10 @@ impl Session {
                     index: 1,
                     pressed: true,
                 } => {
-                    self.episodes.toggle()?;
+                    self.front.episodes.toggle()?;
                 }
                 Event::Button { .. } => {}
-                Event::Command(Command::Discard) => match self.episodes.discard_last()? {
+                Event::Command(Command::Discard) => match self.front.episodes.discard_last()? {
                     Some(to) => eprintln!("\nflowrt teleop: discarded, moved to {}", to.display()),
                     None => eprintln!("\nflowrt teleop: no saved episode to discard"),
                 },
@@ -376,7 +256,7 @@ impl Session {
             if EventKind::try_from(e.kind) == Ok(EventKind::Fault) {
                 let reason =
                     Reason::try_from(e.reason).map_or_else(|u| u.to_string(), |r| format!("{r:?}"));
-                self.episodes.fault(&format!("servo fault {reason}"));
+                self.front.episodes.fault(&format!("servo fault {reason}"));
                 eprintln!("\nflowrt teleop: servo fault: {reason}");
             }
         }
@@ -387,7 +267,7 @@ impl Session {
         let twist = self.shaping.twist();
         let line = status_line(
             started.elapsed().as_secs_f64(),
-            &self.episodes.status(),
+            &self.front.episodes.status(),
             self.input.name(),
             self.input.rate_hz(),
             self.chunks,
@@ -412,7 +292,9 @@ pub(crate) fn print_written(command: &str, episodes: &mut Episodes) {
                 s.path.display(),
                 s.kept_s,
                 s.recorded_s,
-                s.fault.as_ref().map_or(String::new(), |f| format!("; fault: {f}"))
+                s.fault
+                    .as_ref()
+                    .map_or(String::new(), |f| format!("; fault: {f}"))
             ),
             Err(e) => eprintln!("\nflowrt {command}: {e:#}"),
         }
