@@ -15,6 +15,18 @@ fn push(problems: &mut Vec<Problem>, key: &str, value: impl ToString, message: S
     });
 }
 
+/// `cadence.exec_latency_ms` must leave a chunk of `h_e` actions (the key `h_e_key`) time to
+/// run: otherwise every action of a chunk is due before it can run.
+fn check_window(problems: &mut Vec<Problem>, c: &crate::Cadence, h_e_key: &str, h_e: u32) {
+    let window_ms = f64::from(h_e) * c.action_dt_ms;
+    if c.exec_latency_ms >= window_ms {
+        let msg = format!(
+            "must be shorter than {h_e_key} * cadence.action_dt_ms ({window_ms} ms): otherwise every action of a chunk is due before it can run"
+        );
+        push(problems, "cadence.exec_latency_ms", c.exec_latency_ms, msg);
+    }
+}
+
 /// Appends a problem for every contradiction in `cfg`.
 pub fn check(cfg: &Config, problems: &mut Vec<Problem>) {
     let c = &cfg.cadence;
@@ -31,26 +43,14 @@ pub fn check(cfg: &Config, problems: &mut Vec<Problem>) {
         );
         push(problems, "cadence.h_a", c.h_a, msg);
     }
-    let window_ms = f64::from(c.h_e) * c.action_dt_ms;
-    if c.exec_latency_ms >= window_ms {
-        let msg = format!(
-            "must be shorter than cadence.h_e * cadence.action_dt_ms ({window_ms} ms): otherwise every action of a chunk is due before it can run"
-        );
-        push(problems, "cadence.exec_latency_ms", c.exec_latency_ms, msg);
-    }
+    check_window(problems, c, "cadence.h_e", c.h_e);
 
     let t = &cfg.teleop;
     if t.h_e > c.h_a {
         let msg = format!("must be <= cadence.h_a ({})", c.h_a);
         push(problems, "teleop.h_e", t.h_e, msg);
     }
-    let teleop_window_ms = f64::from(t.h_e) * c.action_dt_ms;
-    if c.exec_latency_ms >= teleop_window_ms {
-        let msg = format!(
-            "must be shorter than teleop.h_e * cadence.action_dt_ms ({teleop_window_ms} ms), the window a teleoperated chunk runs in"
-        );
-        push(problems, "cadence.exec_latency_ms", c.exec_latency_ms, msg);
-    }
+    check_window(problems, c, "teleop.h_e", t.h_e);
     if t.max_lin_m_s > cfg.servo.max_lin_vel_m_s {
         let msg = format!(
             "must be <= servo.max_lin_vel_m_s ({} m/s): the servo would never reach it",

@@ -474,18 +474,9 @@ mod tests {
             d.push(&bytes),
             vec![
                 Event::Axes([1.0, 0.0, 0.0, 0.0, 0.0, 0.0]),
-                Event::Button {
-                    index: 0,
-                    pressed: true
-                },
-                Event::Button {
-                    index: 1,
-                    pressed: true
-                },
-                Event::Button {
-                    index: 1,
-                    pressed: false
-                },
+                Event::button(0, true),
+                Event::button(1, true),
+                Event::button(1, false),
             ]
         );
     }
@@ -601,10 +592,7 @@ mod tests {
         );
         assert_eq!(
             input.recv_timeout(timeout).unwrap(),
-            Some(Event::Button {
-                index: 0,
-                pressed: true
-            })
+            Some(Event::button(0, true))
         );
         let Some(Event::Lost(why)) = input.recv_timeout(timeout).unwrap() else {
             panic!()

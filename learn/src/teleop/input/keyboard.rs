@@ -408,22 +408,10 @@ mod tests {
         assert_eq!(
             got,
             vec![
-                Event::Button {
-                    index: 0,
-                    pressed: true
-                },
-                Event::Button {
-                    index: 0,
-                    pressed: false
-                },
-                Event::Button {
-                    index: 1,
-                    pressed: true
-                },
-                Event::Button {
-                    index: 1,
-                    pressed: false
-                },
+                Event::button(0, true),
+                Event::button(0, false),
+                Event::button(1, true),
+                Event::button(1, false),
                 Event::Command(Command::Discard),
                 Event::Command(Command::Quit),
                 Event::Command(Command::Quit),
@@ -520,22 +508,10 @@ mod tests {
             got,
             vec![
                 Event::Axes([0.0, 0.0, 1.0, 0.0, 0.0, 0.0]),
-                Event::Button {
-                    index: 0,
-                    pressed: true
-                },
-                Event::Button {
-                    index: 0,
-                    pressed: false
-                },
-                Event::Button {
-                    index: 1,
-                    pressed: true
-                },
-                Event::Button {
-                    index: 1,
-                    pressed: false
-                },
+                Event::button(0, true),
+                Event::button(0, false),
+                Event::button(1, true),
+                Event::button(1, false),
                 Event::Axes([0.0; 6]), // the 100 ms window ran out
             ]
         );

@@ -50,6 +50,13 @@ pub enum Event {
     Lost(String),
 }
 
+impl Event {
+    /// Button `index` going down (`pressed`) or up.
+    pub const fn button(index: u8, pressed: bool) -> Self {
+        Event::Button { index, pressed }
+    }
+}
+
 /// Keyboard commands beyond what a SpaceMouse's two buttons do.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Command {

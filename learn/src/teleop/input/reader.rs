@@ -310,10 +310,7 @@ mod tests {
     struct Echo;
     impl Stream for Echo {
         fn bytes(&mut self, bytes: &[u8], _now: Instant, out: &mut Vec<Event>) {
-            out.extend(bytes.iter().map(|&b| Event::Button {
-                index: b,
-                pressed: true,
-            }));
+            out.extend(bytes.iter().map(|&b| Event::button(b, true)));
         }
     }
 
@@ -357,13 +354,7 @@ mod tests {
             }
         }
         assert_eq!(got.len(), 3, "{got:?}");
-        assert_eq!(
-            got[0],
-            Event::Button {
-                index: 3,
-                pressed: true
-            }
-        );
+        assert_eq!(got[0], Event::button(3, true));
         assert_eq!(got[2], Event::Lost("test pipe: stream ended".into()));
         assert_eq!(input.events_total(), 3);
     }

@@ -6,7 +6,7 @@
 //! use flowrt_learn::teleop::input::Event;
 //!
 //! let press: Vec<u8> = [UEV_PRESS, 1, 1, 0, 0, 0, 0, 0].iter().flat_map(|w| w.to_ne_bytes()).collect();
-//! assert_eq!(Decoder::new(500.0).push(&press), vec![Event::Button { index: 1, pressed: true }]);
+//! assert_eq!(Decoder::new(500.0).push(&press), vec![Event::button(1, true)]);
 //! ```
 //!
 //! The protocol used is spacenavd's original one ("v0"), which is what a client speaks until it
@@ -190,13 +190,7 @@ mod tests {
         unknown.extend(bytes([-7, 1, 2, 3, 4, 5, 6, 7]));
         unknown.extend(bytes([UEV_RELEASE, 300, 0, 0, 0, 0, 0, 0])); // no such button index
         unknown.extend(bytes([UEV_RELEASE, 0, 0, 0, 0, 0, 0, 0]));
-        assert_eq!(
-            d.push(&unknown),
-            vec![Event::Button {
-                index: 0,
-                pressed: false
-            }]
-        );
+        assert_eq!(d.push(&unknown), vec![Event::button(0, false)]);
     }
 
     #[test]
@@ -235,10 +229,7 @@ mod tests {
         );
         assert_eq!(
             input.recv_timeout(timeout).unwrap(),
-            Some(Event::Button {
-                index: 0,
-                pressed: true
-            })
+            Some(Event::button(0, true))
         );
         daemon.join().unwrap();
         let Some(Event::Lost(why)) = input.recv_timeout(timeout).unwrap() else {
