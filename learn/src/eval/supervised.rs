@@ -1,13 +1,12 @@
-//! A [`Supervisor`] in a thread of its own, so the evaluation watches the world while it runs.
+//! The evaluation's services on a [`Background`] supervisor, so the evaluation watches the world
+//! while they run; failures become [`EvalError`]s naming the stage.
 
 use std::path::Path;
-use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
-use std::thread::JoinHandle;
 use std::time::{Duration, Instant};
 
 use super::error::EvalError;
-use flowrt_up::{Outcome, Plan, Supervisor, SupervisorOptions, own_dir};
+use flowrt_up::{Background, Outcome, Plan, SupervisorOptions, own_dir};
 
 /// How often readiness and liveness are looked at.
 const POLL: Duration = Duration::from_millis(20);
@@ -15,9 +14,7 @@ const POLL: Duration = Duration::from_millis(20);
 /// Services started by a supervisor thread.
 pub struct Running {
     stage: String,
-    stop: Arc<AtomicBool>,
-    ready: Arc<AtomicBool>,
-    thread: JoinHandle<anyhow::Result<Outcome>>,
+    services: Background,
 }
 
 impl Running {
@@ -30,8 +27,6 @@ impl Running {
         run_dir: &Path,
         interrupted: &AtomicBool,
     ) -> Result<(Self, Duration), EvalError> {
-        let stop = Arc::new(AtomicBool::new(false));
-        let ready = Arc::new(AtomicBool::new(false));
         let options = SupervisorOptions {
             config: config.to_owned(),
             bin_dir: own_dir().map_err(EvalError::io(Path::new("the flowrt binary")))?,
@@ -40,26 +35,14 @@ impl Running {
             logs: None,
             status_line: true,
         };
-        let flag = Arc::clone(&stop);
-        let supervisor = Supervisor::new(plan, options, move || flag.load(Ordering::Relaxed))
-            .map_err(|e| EvalError::Services {
-                stage: stage.clone(),
-                message: format!("{e:#}"),
-            })?;
-        let flag = Arc::clone(&ready);
-        let thread = std::thread::Builder::new()
-            .name(format!("supervise {stage}"))
-            .spawn(move || supervisor.run_signalling(&flag))
-            .map_err(EvalError::io(Path::new("a supervisor thread")))?;
-        let running = Self {
-            stage,
-            stop,
-            ready,
-            thread,
-        };
+        let services = Background::start(plan, options).map_err(|e| EvalError::Services {
+            stage: stage.clone(),
+            message: format!("{e:#}"),
+        })?;
+        let running = Self { stage, services };
         let since = Instant::now();
-        while !running.ready.load(Ordering::Acquire) {
-            if running.thread.is_finished() || interrupted.load(Ordering::Relaxed) {
+        while !running.services.ready() {
+            if running.services.ended() || interrupted.load(Ordering::Relaxed) {
                 running.stop()?;
                 return Err(EvalError::Services {
                     stage: "flowrt eval".into(),
@@ -73,23 +56,15 @@ impl Running {
 
     /// Whether the supervisor still runs (it ends only on a failed start, or when stopped).
     pub fn alive(&self) -> bool {
-        !self.thread.is_finished()
+        !self.services.ended()
     }
 
     /// Stops the services (the servo first) and says how it went.
     pub fn stop(self) -> Result<Outcome, EvalError> {
-        self.stop.store(true, Ordering::Relaxed);
         let stage = self.stage;
-        match self.thread.join() {
-            Ok(Ok(outcome)) => Ok(outcome),
-            Ok(Err(e)) => Err(EvalError::Services {
-                stage,
-                message: format!("{e:#}"),
-            }),
-            Err(_) => Err(EvalError::Services {
-                stage,
-                message: "its supervisor thread panicked".into(),
-            }),
-        }
+        self.services.stop().map_err(|e| EvalError::Services {
+            stage,
+            message: format!("{e:#}"),
+        })
     }
 }
