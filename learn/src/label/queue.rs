@@ -4,8 +4,9 @@
 //! Only the open episode's frames are decoded (a 30 s episode at 640x480 is ~800 MB of RGB);
 //! every episode is read once at start so that a bad file is reported before anything is served.
 //! Switching episodes drops the propagated masks of the one left (the tracker makes them again
-//! from its clicks in seconds) and pauses its timer.
+//! from its keyframes in seconds) and pauses its timer.
 
+use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant};
 
@@ -30,11 +31,11 @@ pub struct Entry {
 /// The labelling of one episode.
 #[derive(Debug, Default)]
 pub struct Work {
-    /// The frame the clicks are on.
-    pub seed: usize,
-    /// The clicks, each with the mask the segmenter made after it (so undo is exact).
-    pub clicks: Vec<(Click, Mask)>,
-    /// One mask per frame, once propagated from the seed's mask.
+    /// The keyframes: each frame clicked on, with its clicks in order and the mask the
+    /// segmenter made after each (so undo is exact). Private so that no list is ever empty: a
+    /// frame whose clicks are all taken back stops being a keyframe.
+    keyframes: BTreeMap<usize, Vec<(Click, Mask)>>,
+    /// One mask per frame, once propagated from the keyframes' masks.
     pub propagated: Option<Vec<Mask>>,
     pub timer: Timer,
     /// Bumped on every change of the masks, so the page can tell a new overlay from a cached one.
@@ -42,18 +43,56 @@ pub struct Work {
 }
 
 impl Work {
-    /// The seed frame's mask: the one after the last click.
-    pub fn seed_mask(&self) -> Option<&Mask> {
-        self.clicks.last().map(|(_, m)| m)
+    /// The keyframes by frame index, in frame order, each with its clicks (never none).
+    pub fn keyframes(&self) -> &BTreeMap<usize, Vec<(Click, Mask)>> {
+        &self.keyframes
     }
 
-    /// The mask of `frame`: propagated, or the seed's before propagation.
+    /// The clicks on `frame` so far (none where it is not a keyframe).
+    pub fn clicks(&self, frame: usize) -> impl Iterator<Item = Click> + '_ {
+        (self.keyframes.get(&frame).into_iter().flatten()).map(|(c, _)| *c)
+    }
+
+    /// Keyframe `frame`'s own mask: the one after its last click.
+    pub fn keyframe_mask(&self, frame: usize) -> Option<&Mask> {
+        self.keyframes.get(&frame)?.last().map(|(_, m)| m)
+    }
+
+    /// The mask of `frame`: propagated, or a keyframe's own before propagation.
     pub fn mask(&self, frame: usize) -> Option<&Mask> {
         match &self.propagated {
             Some(masks) => masks.get(frame),
-            None if frame == self.seed => self.seed_mask(),
-            None => None,
+            None => self.keyframe_mask(frame),
         }
+    }
+
+    /// Adds a click on `frame` with the mask it made, making the frame a keyframe if it was not.
+    pub fn add_click(&mut self, frame: usize, click: Click, mask: Mask) {
+        self.keyframes.entry(frame).or_default().push((click, mask));
+        self.changed();
+    }
+
+    /// Takes the last click on `frame` back; the frame stops being a keyframe with its last
+    /// click. False where it has no clicks.
+    pub fn undo(&mut self, frame: usize) -> bool {
+        let Some(clicks) = self.keyframes.get_mut(&frame) else {
+            return false;
+        };
+        clicks.pop();
+        if clicks.is_empty() {
+            self.keyframes.remove(&frame);
+        }
+        self.changed();
+        true
+    }
+
+    /// Drops every click on `frame`, which stops being a keyframe; how many there were.
+    pub fn clear(&mut self, frame: usize) -> usize {
+        let dropped = self.keyframes.remove(&frame).map_or(0, |c| c.len());
+        if dropped > 0 {
+            self.changed();
+        }
+        dropped
     }
 
     /// Marks the masks changed: propagated ones no longer follow from the clicks.
@@ -183,7 +222,6 @@ fn display_name(path: &Path) -> String {
 mod tests {
     use super::*;
     use crate::label::frames::tests::write_episode;
-    use std::collections::BTreeMap;
 
     fn episode(dir: &Path, name: &str, frames: usize) -> PathBuf {
         let path = dir.join(name);

@@ -22,10 +22,9 @@ pub struct LabelRecord {
     pub frames: usize,
     pub width: usize,
     pub height: usize,
-    /// The frame the clicks were made on (0-based, capture order).
-    pub seed_frame: usize,
-    /// The clicks on the seed frame, in the order made, pixels.
-    pub clicks: Vec<ClickRecord>,
+    /// The frames clicked on, in frame order, each with its clicks; every other frame's mask
+    /// was propagated from the nearest of them.
+    pub keyframes: Vec<KeyframeRecord>,
     /// Labelling time of the episode, from its first click to this save, s.
     pub seconds: f64,
     pub segmenter: String,
@@ -34,7 +33,16 @@ pub struct LabelRecord {
     pub saved_unix_s: u64,
 }
 
-/// One click of [`LabelRecord::clicks`].
+/// One keyframe of [`LabelRecord::keyframes`].
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct KeyframeRecord {
+    /// The frame's index (0-based, capture order).
+    pub frame: usize,
+    /// Its clicks in the order made, pixels.
+    pub clicks: Vec<ClickRecord>,
+}
+
+/// One click of [`KeyframeRecord::clicks`].
 #[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct ClickRecord {
     pub x: f64,
@@ -177,11 +185,13 @@ mod tests {
             frames,
             width: 3,
             height: 2,
-            seed_frame: 0,
-            clicks: vec![ClickRecord {
-                x: 1.0,
-                y: 0.5,
-                positive: true,
+            keyframes: vec![KeyframeRecord {
+                frame: 0,
+                clicks: vec![ClickRecord {
+                    x: 1.0,
+                    y: 0.5,
+                    positive: true,
+                }],
             }],
             seconds: 4.5,
             segmenter: "s".into(),

@@ -28,8 +28,10 @@
 //! API, `E` an episode's index in the queue and `I` a frame's:
 //! `GET /api/queue`, `GET /api/ep/E/state`, `GET /api/ep/E/frame/I` (PNG),
 //! `GET /api/ep/E/mask/I` (PNG overlay, 404 before there is one), and `POST /api/ep/E/click`
-//! (`{"frame", "x", "y", "positive"}`), `.../undo`, `.../clear`, `.../propagate`, `.../save`,
-//! each answering the episode's state. Errors are a text message with a 4xx or 5xx status.
+//! (`{"frame", "x", "y", "positive"}`: the frame becomes a keyframe), `.../undo` and
+//! `.../clear` (`{"frame"}`: that keyframe's last click, or all its clicks), `.../propagate`,
+//! `.../save`, each answering the episode's state. Errors are a text message with a 4xx or 5xx
+//! status.
 
 use std::io::BufReader;
 use std::net::{IpAddr, Ipv4Addr, SocketAddr, TcpListener, TcpStream};
@@ -37,7 +39,7 @@ use std::sync::{Arc, Mutex};
 use std::time::Duration;
 
 use super::http::{Request, Response, read_request};
-use super::session::{ClickRequest, Labelling, RequestError};
+use super::session::{Labelling, RequestError};
 
 /// The page, with its script and styles inline: nothing is fetched from elsewhere.
 pub const PAGE: &str = include_str!("page.html");
@@ -45,6 +47,9 @@ pub const PAGE: &str = include_str!("page.html");
 /// What `POST /api/ep/E/click` takes.
 const CLICK_BODY: &str =
     r#"a click is {"frame": N, "x": PX, "y": PX, "positive": BOOL}, pixels of frame N"#;
+
+/// What `POST /api/ep/E/undo` and `.../clear` take.
+const FRAME_BODY: &str = r#"undo and clear take {"frame": N}, the keyframe they act on"#;
 
 /// How long a connection may take to send its request, or to take the answer.
 const IO_TIMEOUT: Duration = Duration::from_secs(10);
@@ -185,13 +190,9 @@ fn route(labelling: &mut Labelling, request: &Request) -> Result<Response, Reque
                 ["mask", i] if get => {
                     Response::new(200, "image/png", labelling.mask_png(e, index("frame", i)?)?)
                 }
-                ["click"] if post => {
-                    let click: ClickRequest = serde_json::from_slice(&request.body)
-                        .map_err(|err| RequestError::Bad(format!("{CLICK_BODY}: {err}")))?;
-                    json(&labelling.click(e, click)?)
-                }
-                ["undo"] if post => json(&labelling.undo(e)?),
-                ["clear"] if post => json(&labelling.clear(e)?),
+                ["click"] if post => json(&labelling.click(e, body(request, CLICK_BODY)?)?),
+                ["undo"] if post => json(&labelling.undo(e, body(request, FRAME_BODY)?)?),
+                ["clear"] if post => json(&labelling.clear(e, body(request, FRAME_BODY)?)?),
                 ["propagate"] if post => json(&labelling.propagate(e)?),
                 ["save"] if post => json(&labelling.save(e)?),
                 _ => return Ok(not_found(request)),
@@ -209,6 +210,12 @@ fn not_found(request: &Request) -> Response {
             request.method, request.path
         ),
     )
+}
+
+/// The request's JSON body, or a 400 saying what it should be (`shape`).
+fn body<T: serde::de::DeserializeOwned>(request: &Request, shape: &str) -> Result<T, RequestError> {
+    serde_json::from_slice(&request.body)
+        .map_err(|err| RequestError::Bad(format!("{shape}: {err}")))
 }
 
 /// A path segment as an index, or a 400 naming `what`.

@@ -1,14 +1,20 @@
 //! What the label page asks for, on plain values: clicks through the segmenter, propagation
 //! through the tracker, saving, and the state the page draws. No sockets here; the server maps
 //! each [`RequestError`] to its HTTP status.
+//!
+//! Every frame the user clicks on is a keyframe with its own clicks and mask, so a mask can be
+//! corrected where the object was occluded, changed or appeared late. Propagation gives each
+//! frame the mask of its nearest keyframe ([`regions`]): tracking error grows with the distance
+//! tracked, and one tracker call per keyframe over its own frames tracks every frame once.
 
+use std::ops::Range;
 use std::time::{SystemTime, UNIX_EPOCH};
 
 use super::encode::{overlay_png, png_bytes};
 use super::frames::Frames;
-use super::queue::{Entry, Queue, QueueError};
-use super::save::{LabelRecord, save};
-use super::{Click, Mask, Segmenter, Tracker};
+use super::queue::{Entry, Queue, QueueError, Work};
+use super::save::{KeyframeRecord, LabelRecord, save};
+use super::{Click, Mask, Rgb, Segmenter, Tracker};
 
 /// A request could not be done; the message says why and what to do.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
@@ -42,6 +48,12 @@ pub struct ClickRequest {
     pub positive: bool,
 }
 
+/// Undo or clear as the page sends it: the frame whose keyframe it acts on.
+#[derive(Debug, Clone, Copy, PartialEq, serde::Deserialize)]
+pub struct FrameRequest {
+    pub frame: usize,
+}
+
 /// One episode as the page draws it.
 #[derive(Debug, Clone, PartialEq, serde::Serialize)]
 pub struct EpisodeState {
@@ -50,9 +62,8 @@ pub struct EpisodeState {
     pub frames: usize,
     pub width: usize,
     pub height: usize,
-    pub seed: usize,
-    pub clicks: Vec<super::save::ClickRecord>,
-    pub seed_mask: bool,
+    /// The keyframes in frame order, each with its clicks.
+    pub keyframes: Vec<KeyframeRecord>,
     pub propagated: bool,
     pub revision: u64,
     pub seconds: f64,
@@ -138,8 +149,8 @@ impl Labelling {
         frame_of(entry, frames, index)?;
         let mask = entry.work.mask(index).ok_or_else(|| {
             RequestError::NotFound(format!(
-                "no mask for frame {index} of {} yet: click the object on the seed frame, \
-                 then propagate",
+                "no mask for frame {index} of {} yet: click the object on a frame, then \
+                 propagate",
                 entry.name
             ))
         })?;
@@ -147,8 +158,8 @@ impl Labelling {
             .map_err(|e| RequestError::Failed(format!("{}: mask {index}: {e}", entry.name)))
     }
 
-    /// Adds a click and segments the seed frame again. A click on another frame than the
-    /// seed's makes that frame the seed, starting its clicks over.
+    /// Adds a click on `click.frame` and segments that frame again from its clicks: a frame
+    /// clicked for the first time becomes a keyframe, and the other keyframes stay as they are.
     pub fn click(
         &mut self,
         episode: usize,
@@ -165,96 +176,103 @@ impl Labelling {
         }
         let work = &mut entry.work;
         // Nothing changes until the segmenter has answered: a failed click leaves all as it was.
-        let moved = click.frame != work.seed;
         let new = Click {
             x: click.x,
             y: click.y,
             positive: click.positive,
         };
-        let (mut clicks, previous) = if moved {
-            (Vec::new(), None)
-        } else {
-            let clicks: Vec<Click> = work.clicks.iter().map(|(c, _)| *c).collect();
-            (clicks, work.seed_mask())
-        };
+        let mut clicks: Vec<Click> = work.clicks(click.frame).collect();
+        let added = clicks.is_empty();
         clicks.push(new);
+        let previous = work.keyframe_mask(click.frame);
         let mask = self
             .segmenter
             .inner
             .segment(frame, &clicks, previous)
             .map_err(|e| RequestError::Failed(format!("segmenter {}: {e}", self.segmenter.name)))?;
         check_mask(&mask, frames, &self.segmenter.name)?;
-        let mut message = String::new();
-        if moved {
-            if !work.clicks.is_empty() {
-                message = format!(
-                    "seed moved from frame {} to {}: its clicks were dropped",
-                    work.seed, click.frame
-                );
-            }
-            work.clicks.clear();
-            work.seed = click.frame;
-        }
         work.timer.start();
-        work.clicks.push((new, mask));
-        work.changed();
-        Ok(state_of(episode, entry, message))
-    }
-
-    /// Takes the last click back, with the mask it made.
-    pub fn undo(&mut self, episode: usize) -> Result<EpisodeState, RequestError> {
-        let (entry, _) = self.queue.get(episode)?;
-        let message = match entry.work.clicks.pop() {
-            Some(_) => {
-                entry.work.changed();
-                String::new()
-            }
-            None => "nothing to undo".to_owned(),
+        work.add_click(click.frame, new, mask);
+        let message = if added {
+            let keyframes = work.keyframes().len();
+            let at = page_frame(click.frame, entry.frames);
+            format!("{at} is a keyframe ({keyframes} in all)")
+        } else {
+            String::new()
         };
         Ok(state_of(episode, entry, message))
     }
 
-    /// Drops every click and mask of the episode (the seed frame stays).
-    pub fn clear(&mut self, episode: usize) -> Result<EpisodeState, RequestError> {
-        let (entry, _) = self.queue.get(episode)?;
-        entry.work.clicks.clear();
-        entry.work.changed();
-        Ok(state_of(episode, entry, String::new()))
+    /// Takes the last click on `at.frame` back, with the mask it made; with its last click the
+    /// frame stops being a keyframe.
+    pub fn undo(&mut self, episode: usize, at: FrameRequest) -> Result<EpisodeState, RequestError> {
+        let (entry, frames) = self.queue.get(episode)?;
+        frame_of(entry, frames, at.frame)?;
+        let work = &mut entry.work;
+        let shown = page_frame(at.frame, entry.frames);
+        let message = if !work.undo(at.frame) {
+            format!("nothing to undo on {shown}")
+        } else if work.keyframes().contains_key(&at.frame) {
+            String::new()
+        } else {
+            format!("{shown} is no longer a keyframe")
+        };
+        Ok(state_of(episode, entry, message))
     }
 
-    /// Carries the seed's mask through every frame.
+    /// Drops every click on `at.frame`, which stops being a keyframe; the others stay.
+    pub fn clear(
+        &mut self,
+        episode: usize,
+        at: FrameRequest,
+    ) -> Result<EpisodeState, RequestError> {
+        let (entry, frames) = self.queue.get(episode)?;
+        frame_of(entry, frames, at.frame)?;
+        let shown = page_frame(at.frame, entry.frames);
+        let message = match entry.work.clear(at.frame) {
+            0 => format!("{shown} has no clicks to clear"),
+            n => format!("dropped the {n} clicks of {shown}: it is no longer a keyframe"),
+        };
+        Ok(state_of(episode, entry, message))
+    }
+
+    /// Carries each keyframe's mask over the frames nearer to it than to any other keyframe:
+    /// backwards to frame 0 from the first, forwards to the end from the last.
     pub fn propagate(&mut self, episode: usize) -> Result<EpisodeState, RequestError> {
         let (entry, frames) = self.queue.get(episode)?;
         let work = &mut entry.work;
-        let seed_mask = work.seed_mask().ok_or_else(|| {
-            RequestError::Bad(format!(
-                "nothing to propagate in {}: click the object on the seed frame first",
-                entry.name
-            ))
-        })?;
-        let tracker = &self.tracker.name;
-        let masks = self
-            .tracker
-            .inner
-            .propagate(&frames.all(), work.seed, seed_mask)
-            .map_err(|e| RequestError::Failed(format!("tracker {tracker}: {e}")))?;
-        if masks.len() != frames.rgb.len() {
-            return Err(RequestError::Failed(format!(
-                "tracker {tracker} returned {} masks for the {} frames of {}",
-                masks.len(),
-                frames.rgb.len(),
+        // Every keyframe has a click, so a mask of its own.
+        let seeds: Vec<(usize, &Mask)> = (work.keyframes().iter())
+            .filter_map(|(&frame, clicks)| clicks.last().map(|(_, mask)| (frame, mask)))
+            .collect();
+        if seeds.is_empty() {
+            return Err(RequestError::Bad(format!(
+                "nothing to propagate in {}: click the object on a frame first",
                 entry.name
             )));
         }
+        let keyframes: Vec<usize> = seeds.iter().map(|(frame, _)| *frame).collect();
+        let all = frames.all();
+        let mut masks = Vec::with_capacity(all.len());
+        for ((keyframe, mask), region) in seeds.iter().zip(regions(&keyframes, all.len())) {
+            let part = &all[region.clone()];
+            masks.extend(track(
+                &mut self.tracker,
+                part,
+                *keyframe,
+                region.start,
+                mask,
+            )?);
+        }
         for m in &masks {
-            check_mask(m, frames, tracker)?;
+            check_mask(m, frames, &self.tracker.name)?;
         }
         work.changed();
         work.propagated = Some(masks);
         let message = format!(
-            "propagated from frame {} over {} frames",
-            work.seed,
-            frames.rgb.len()
+            "propagated from {} keyframes over {} frames",
+            keyframes.len(),
+            all.len()
         );
         Ok(state_of(episode, entry, message))
     }
@@ -265,7 +283,7 @@ impl Labelling {
         let work = &mut entry.work;
         let Some(masks) = &work.propagated else {
             return Err(RequestError::Bad(format!(
-                "nothing to save for {}: propagate the seed's mask first",
+                "nothing to save for {}: propagate the keyframes' masks first",
                 entry.name
             )));
         };
@@ -275,8 +293,7 @@ impl Labelling {
             frames: entry.frames,
             width: entry.width,
             height: entry.height,
-            seed_frame: work.seed,
-            clicks: work.clicks.iter().map(|(c, _)| (*c).into()).collect(),
+            keyframes: keyframe_records(work),
             seconds: work.timer.seconds(),
             segmenter: self.segmenter.name.clone(),
             tracker: self.tracker.name.clone(),
@@ -301,11 +318,7 @@ impl Labelling {
 }
 
 /// Frame `index` of the open episode, or a 400 naming the range.
-fn frame_of<'f>(
-    entry: &Entry,
-    frames: &'f Frames,
-    index: usize,
-) -> Result<super::Rgb<'f>, RequestError> {
+fn frame_of<'f>(entry: &Entry, frames: &'f Frames, index: usize) -> Result<Rgb<'f>, RequestError> {
     frames.frame(index).ok_or_else(|| {
         RequestError::Bad(format!(
             "frame {index} is out of range: {} has {} frames (0..={})",
@@ -314,6 +327,65 @@ fn frame_of<'f>(
             frames.rgb.len().saturating_sub(1)
         ))
     })
+}
+
+/// Frame `index` as the page numbers it for the user ("frame 1/N" is index 0), for the
+/// messages it shows; the API and `label.json` count from 0.
+fn page_frame(index: usize, frames: usize) -> String {
+    format!("frame {}/{frames}", index + 1)
+}
+
+/// Splits frames `0..frames` among `keyframes` (ascending, each below `frames`): each frame
+/// goes to its nearest keyframe, the earlier one on a tie, so the first keyframe also takes
+/// every frame before it and the last every frame after it. One range per keyframe, in order.
+fn regions(keyframes: &[usize], frames: usize) -> Vec<Range<usize>> {
+    let mut start = 0;
+    (keyframes.iter().enumerate())
+        .map(|(i, &k)| {
+            let end = keyframes
+                .get(i + 1)
+                .map_or(frames, |&next| (k + next) / 2 + 1);
+            let region = start..end;
+            start = end;
+            region
+        })
+        .collect()
+}
+
+/// The tracker's masks for `part`, the frames from `first` on, seeded with `mask` on frame
+/// `keyframe`; a wrong count is an error naming the keyframe and its frames.
+fn track(
+    tracker: &mut Named<dyn Tracker + Send>,
+    part: &[Rgb<'_>],
+    keyframe: usize,
+    first: usize,
+    mask: &Mask,
+) -> Result<Vec<Mask>, RequestError> {
+    let (name, last) = (&tracker.name, first + part.len().saturating_sub(1));
+    let masks = (tracker.inner.propagate(part, keyframe - first, mask)).map_err(|e| {
+        RequestError::Failed(format!(
+            "tracker {name}, from keyframe {keyframe} over frames {first}..={last}: {e}"
+        ))
+    })?;
+    if masks.len() != part.len() {
+        return Err(RequestError::Failed(format!(
+            "tracker {name} returned {} masks for the {} frames {first}..={last} of keyframe \
+             {keyframe}",
+            masks.len(),
+            part.len()
+        )));
+    }
+    Ok(masks)
+}
+
+/// Every keyframe's clicks, as `label.json` and the page list them.
+fn keyframe_records(work: &Work) -> Vec<KeyframeRecord> {
+    (work.keyframes().iter())
+        .map(|(&frame, clicks)| KeyframeRecord {
+            frame,
+            clicks: clicks.iter().map(|(c, _)| (*c).into()).collect(),
+        })
+        .collect()
 }
 
 /// A mask from a plugin is checked before anything draws or saves it.
@@ -338,14 +410,31 @@ fn state_of(episode: usize, entry: &Entry, message: String) -> EpisodeState {
         frames: entry.frames,
         width: entry.width,
         height: entry.height,
-        seed: work.seed,
-        clicks: work.clicks.iter().map(|(c, _)| (*c).into()).collect(),
-        seed_mask: work.seed_mask().is_some(),
+        keyframes: keyframe_records(work),
         propagated: work.propagated.is_some(),
         revision: work.revision,
         seconds: work.timer.seconds(),
         timing: work.timer.running(),
         done: entry.done,
         message,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::regions;
+
+    #[test]
+    fn each_frame_goes_to_its_nearest_keyframe_and_ties_to_the_earlier() {
+        let bounds = |keyframes: &[usize], frames| -> Vec<(usize, usize)> {
+            (regions(keyframes, frames).iter())
+                .map(|r| (r.start, r.end))
+                .collect()
+        };
+        assert_eq!(bounds(&[0], 3), [(0, 3)]);
+        assert_eq!(bounds(&[2], 5), [(0, 5)]);
+        assert_eq!(bounds(&[2, 5], 8), [(0, 4), (4, 8)]);
+        assert_eq!(bounds(&[2, 6], 8), [(0, 5), (5, 8)]);
+        assert_eq!(bounds(&[3, 4, 7], 8), [(0, 4), (4, 6), (6, 8)]);
     }
 }

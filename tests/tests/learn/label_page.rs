@@ -1,6 +1,7 @@
 //! `flowrt label` as a person uses it: the real binary serves a synthetic human demo, a real
-//! headless Chromium clicks the box (left) and the table (right, shift-left) on the seed frame,
-//! presses Propagate and Save with mouse events ([`cdp`]), and the masks it saved are
+//! headless Chromium clicks the box (left) and the table (right, shift-left) on the first frame,
+//! scrubs to a later frame and clicks the box there (a second keyframe, marked under the
+//! slider), presses Propagate and Save with mouse events ([`cdp`]), and the masks it saved are
 //! frame-sized, on the box in every frame, and load through `flowrt_learn::load` (what
 //! `flowrt train predictor` reads).
 //!
@@ -148,7 +149,8 @@ fn a_browser_labels_a_demo_by_clicks_and_the_loader_reads_the_masks() {
     let (_server, url) = serve(&episode);
     let mut browser = cdp::Chromium::launch(&chromium, &url);
     let long = Duration::from_secs(60);
-    browser.wait_for("document.body.dataset.ready === '1'", long);
+    // Before the page has loaded there is no body yet.
+    browser.wait_for("document.body?.dataset.ready === '1'", long);
 
     // Frame pixels to viewport points, through the canvas's on-screen box.
     let rect = browser.eval(
@@ -184,7 +186,7 @@ fn a_browser_labels_a_demo_by_clicks_and_the_loader_reads_the_masks() {
         long,
     );
     let state = browser.eval("fetch('/api/ep/0/state').then(r => r.json())");
-    let signs: Vec<bool> = state["clicks"]
+    let signs: Vec<bool> = state["keyframes"][0]["clicks"]
         .as_array()
         .unwrap()
         .iter()
@@ -195,9 +197,34 @@ fn a_browser_labels_a_demo_by_clicks_and_the_loader_reads_the_masks() {
         [true, false, false],
         "left is positive, right and shift-left negative: {state}"
     );
-    // The overlay of the latest mask is drawn over the seed frame.
+    // The overlay of the latest mask is drawn over the first frame.
     let shown = format!("document.body.dataset.shown === '0:{}'", state["revision"]);
     browser.wait_for(&shown, long);
+
+    // Scrub by clicking the slider, then click the box there: a second keyframe, with a mark.
+    let slider = browser.eval(
+        "(() => { const r = document.getElementById('scrub').getBoundingClientRect(); \
+         return [r.left + 0.6 * r.width, r.top + r.height / 2]; })()",
+    );
+    let (sx, sy) = (slider[0].as_f64().unwrap(), slider[1].as_f64().unwrap());
+    browser.click((sx, sy), "left", 0);
+    let later = browser.eval("Number(document.getElementById('scrub').value)");
+    let later = later.as_u64().unwrap() as usize;
+    assert!(later > 0, "the slider moved off the first frame");
+    browser.click(at(centre(&truth[later])), "left", 0);
+    browser.wait_for(
+        &format!(
+            "document.body.dataset.keyframes === '0,{later}' && document.body.dataset.busy === '0'"
+        ),
+        long,
+    );
+    let marks =
+        browser.eval("[...document.querySelectorAll('#marks .mark')].map(m => m.dataset.frame)");
+    assert_eq!(
+        marks,
+        serde_json::json!(["0", later.to_string()]),
+        "one mark per keyframe"
+    );
 
     let propagate = browser.centre_of("propagate");
     browser.click(propagate, "left", 0);
@@ -268,10 +295,14 @@ fn a_browser_labels_a_demo_by_clicks_and_the_loader_reads_the_masks() {
     );
     let record: serde_json::Value =
         serde_json::from_slice(&std::fs::read(masks.join("label.json")).unwrap()).unwrap();
-    assert_eq!(
-        (record["seed_frame"].as_u64(), record["frames"].as_u64()),
-        (Some(0), Some(truth.len() as u64))
-    );
+    let keyframes: Vec<(u64, usize)> = (record["keyframes"].as_array().unwrap().iter())
+        .map(|k| {
+            let clicks = k["clicks"].as_array().unwrap().len();
+            (k["frame"].as_u64().unwrap(), clicks)
+        })
+        .collect();
+    assert_eq!(keyframes, [(0, 3), (later as u64, 1)], "{record}");
+    assert_eq!(record["frames"].as_u64(), Some(truth.len() as u64));
     assert!(record["seconds"].as_f64().unwrap() > 0.0, "{record}");
 
     // The dataset loader takes the saved masks in place of the recorded labels.

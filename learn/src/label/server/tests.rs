@@ -1,5 +1,6 @@
-//! The server over real HTTP: frames, clicks, propagation and saving with the built-in
-//! segmenter and tracker, and the requests it must refuse.
+//! The server over real HTTP: frames, clicks, keyframes, propagation and saving with the
+//! built-in segmenter and tracker (and stand-ins that show which keyframe fed which frame), and
+//! the requests it must refuse.
 
 use std::collections::BTreeMap;
 use std::io::{Read, Write};
@@ -186,13 +187,10 @@ fn clicks_propagation_and_save_write_the_masks_the_loader_reads() {
 
     let (status, state) = click(port, 0, 24.0, 22.0, true);
     assert_eq!(status, 200, "{state}");
-    assert_eq!(
-        (state["seed"].as_u64(), state["seed_mask"].as_bool()),
-        (Some(0), Some(true))
-    );
+    assert_eq!(state["keyframes"][0]["frame"], 0);
     let (status, state) = click(port, 0, 4.0, 4.0, false);
     assert_eq!(status, 200, "{state}");
-    assert_eq!(state["clicks"].as_array().unwrap().len(), 2);
+    assert_eq!(state["keyframes"][0]["clicks"].as_array().unwrap().len(), 2);
     assert!(state["timing"].as_bool().unwrap());
     let (status, overlay) = get(port, "/api/ep/0/mask/0");
     assert_eq!(status, 200);
@@ -227,8 +225,12 @@ fn clicks_propagation_and_save_write_the_masks_the_loader_reads() {
     }
     let record: serde_json::Value =
         serde_json::from_slice(&std::fs::read(dir.join("label.json")).unwrap()).unwrap();
-    assert_eq!(record["seed_frame"], 0);
-    assert_eq!(record["clicks"].as_array().unwrap().len(), 2);
+    assert_eq!(record["keyframes"].as_array().unwrap().len(), 1);
+    assert_eq!(record["keyframes"][0]["frame"], 0);
+    assert_eq!(
+        record["keyframes"][0]["clicks"].as_array().unwrap().len(),
+        2
+    );
     assert_eq!(
         (record["segmenter"].as_str(), record["tracker"].as_str()),
         (Some("click"), Some("flow"))
@@ -236,24 +238,30 @@ fn clicks_propagation_and_save_write_the_masks_the_loader_reads() {
     assert!(record["seconds"].as_f64().unwrap() > 0.0);
 }
 
+/// The frames of the keyframes in `state`.
+fn keyframes(state: &serde_json::Value) -> Vec<u64> {
+    (state["keyframes"].as_array().unwrap().iter())
+        .map(|k| k["frame"].as_u64().unwrap())
+        .collect()
+}
+
+fn undo(port: u16, frame: usize) -> serde_json::Value {
+    let (status, state) = post(port, "/api/ep/0/undo", &format!("{{\"frame\": {frame}}}"));
+    assert_eq!(status, 200, "{state}");
+    state
+}
+
 #[test]
-fn a_seed_on_a_later_frame_propagates_both_ways_and_undo_is_exact() {
+fn a_keyframe_on_a_later_frame_propagates_both_ways_and_undo_is_exact() {
     let dir = tempfile::tempdir().unwrap();
     let port = start(&episode(dir.path()));
-    click(port, 0, 20.0, 20.0, true);
-    // A click on frame 3 moves the seed there.
     let (_, state) = click(port, 3, 30.0, 22.0, true);
-    assert_eq!(state["seed"], 3);
-    assert_eq!(state["clicks"].as_array().unwrap().len(), 1);
-    assert!(
-        state["message"].as_str().unwrap().contains("seed moved"),
-        "{state}"
-    );
+    assert_eq!(keyframes(&state), [3]);
     let (_, before) = get(port, "/api/ep/0/mask/3");
     let (_, state) = click(port, 3, 2.0, 40.0, false);
-    assert_eq!(state["clicks"].as_array().unwrap().len(), 2);
-    let (_, state) = post(port, "/api/ep/0/undo", "{}");
-    assert_eq!(state["clicks"].as_array().unwrap().len(), 1);
+    assert_eq!(state["keyframes"][0]["clicks"].as_array().unwrap().len(), 2);
+    let state = undo(port, 3);
+    assert_eq!(state["keyframes"][0]["clicks"].as_array().unwrap().len(), 1);
     assert_eq!(get(port, "/api/ep/0/mask/3").1, before);
 
     let (status, state) = post(port, "/api/ep/0/propagate", "{}");
@@ -269,8 +277,123 @@ fn a_seed_on_a_later_frame_propagates_both_ways_and_undo_is_exact() {
         iou(&shown, &truth(0)).unwrap() > 0.8,
         "backwards to frame 0"
     );
-    let (_, state) = post(port, "/api/ep/0/clear", "{}");
-    assert!(!state["seed_mask"].as_bool().unwrap() && !state["propagated"].as_bool().unwrap());
+    // Clear acts on the frame it names: frame 0 has no clicks, frame 3 is cleared.
+    let (_, state) = post(port, "/api/ep/0/clear", r#"{"frame": 0}"#);
+    assert_eq!(keyframes(&state), [3], "{state}");
+    let (_, state) = post(port, "/api/ep/0/clear", r#"{"frame": 3}"#);
+    assert!(keyframes(&state).is_empty() && !state["propagated"].as_bool().unwrap());
+    let (status, body) = post(port, "/api/ep/0/undo", "{}");
+    assert_eq!(status, 400, "{body}");
+    let (status, body) = post(port, "/api/ep/0/clear", r#"{"frame": 6}"#);
+    assert_eq!(status, 400, "{body}");
+}
+
+/// A segmenter that puts a 5x5 square on each positive click, so a mask tells its clicks.
+struct Dots;
+
+impl crate::label::Segmenter for Dots {
+    fn segment(
+        &mut self,
+        frame: crate::label::Rgb<'_>,
+        clicks: &[crate::label::Click],
+        _: Option<&Mask>,
+    ) -> Result<Mask, crate::label::LabelError> {
+        let (w, h) = (frame.width, frame.height);
+        let near = |i: usize, c: &crate::label::Click| {
+            (i % w).abs_diff(c.x as usize) <= 2 && (i / w).abs_diff(c.y as usize) <= 2
+        };
+        let data = (0..w * h)
+            .map(|i| u8::from(clicks.iter().any(|c| c.positive && near(i, c))))
+            .collect();
+        Ok(Mask {
+            width: w,
+            height: h,
+            data,
+        })
+    }
+}
+
+/// A tracker that gives every frame the seed's mask, so a mask tells the keyframe it came
+/// from; it notes each call's frame count and seed.
+struct Copies(std::sync::Arc<std::sync::Mutex<Vec<(usize, usize)>>>);
+
+impl crate::label::Tracker for Copies {
+    fn propagate(
+        &mut self,
+        frames: &[crate::label::Rgb<'_>],
+        seed: usize,
+        mask: &Mask,
+    ) -> Result<Vec<Mask>, crate::label::LabelError> {
+        self.0.lock().unwrap().push((frames.len(), seed));
+        Ok(vec![mask.clone(); frames.len()])
+    }
+}
+
+#[test]
+fn each_frame_takes_the_mask_of_its_nearest_keyframe_and_label_json_lists_them() {
+    let dir = tempfile::tempdir().unwrap();
+    let path = episode(dir.path());
+    let calls = std::sync::Arc::default();
+    let labelling = Labelling::new(
+        Queue::open(std::slice::from_ref(&path)).unwrap(),
+        Named {
+            name: "dots".into(),
+            inner: Box::new(Dots),
+        },
+        Named {
+            name: "copies".into(),
+            inner: Box::new(Copies(std::sync::Arc::clone(&calls))),
+        },
+    );
+    let server = Server::bind("127.0.0.1:0".parse().unwrap(), labelling).unwrap();
+    let port = server.port;
+    std::thread::spawn(move || server.run());
+
+    // Keyframes on frames 1 and 4, with a click taken back on 4.
+    click(port, 1, 10.0, 10.0, true);
+    click(port, 4, 50.0, 30.0, true);
+    let (_, state) = click(port, 4, 40.0, 30.0, true);
+    assert_eq!(keyframes(&state), [1, 4]);
+    undo(port, 4);
+    // A third keyframe, gone with its only click.
+    let (_, state) = click(port, 5, 30.0, 40.0, true);
+    assert_eq!(keyframes(&state), [1, 4, 5]);
+    let state = undo(port, 5);
+    assert_eq!(keyframes(&state), [1, 4]);
+    assert_eq!(state["message"], "frame 6/6 is no longer a keyframe");
+
+    let (status, state) = post(port, "/api/ep/0/propagate", "{}");
+    assert_eq!(status, 200, "{state}");
+    // One call per keyframe over the frames nearest it: 0..=2 from frame 1, 3..=5 from 4.
+    assert_eq!(*calls.lock().unwrap(), [(3, 1), (3, 1)]);
+    let (status, state) = post(port, "/api/ep/0/save", "{}");
+    assert_eq!(status, 200, "{state}");
+
+    let dir = masks_dir(&path);
+    let on = |mask: &[u8], (x, y): (usize, usize)| mask[y * W + x] != 0;
+    for t in 0..FRAMES {
+        let (mask, _, _) = read_mask(&dir.join(format!("{t:06}.png"))).unwrap();
+        let got = (
+            on(&mask, (10, 10)),
+            on(&mask, (50, 30)),
+            on(&mask, (40, 30)),
+        );
+        let want = if t <= 2 {
+            (true, false, false)
+        } else {
+            (false, true, false)
+        };
+        assert_eq!(got, want, "frame {t}");
+    }
+    let record: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(dir.join("label.json")).unwrap()).unwrap();
+    assert_eq!(keyframes(&record), [1, 4]);
+    let clicks = &record["keyframes"][1]["clicks"];
+    assert_eq!(clicks.as_array().unwrap().len(), 1, "{record}");
+    assert_eq!(
+        (clicks[0]["x"].as_f64(), clicks[0]["y"].as_f64()),
+        (Some(50.0), Some(30.0))
+    );
 }
 
 #[test]
@@ -343,12 +466,12 @@ fn a_segmenter_answer_that_does_not_fit_is_a_500_naming_it() {
             .contains("misfit returned a 2x2 mask"),
         "{body}"
     );
-    // Nothing was kept of the failed click: not the click, nor its frame as the seed, nor
+    // Nothing was kept of the failed click: not the click, nor its frame as a keyframe, nor
     // the time.
-    let (_, state) = post(port, "/api/ep/0/undo", "{}");
-    assert_eq!(state["message"], "nothing to undo");
-    assert_eq!(
-        (state["seed"].as_u64(), state["timing"].as_bool()),
-        (Some(0), Some(false))
+    let state = undo(port, 2);
+    assert_eq!(state["message"], "nothing to undo on frame 3/6");
+    assert!(
+        keyframes(&state).is_empty() && state["timing"] == false,
+        "{state}"
     );
 }
