@@ -28,6 +28,13 @@
 //! boundary, with the warped mask as a soft prior and everything beyond the band fixed to the
 //! background. The colour models come from the seed frame and its mask only, so a drifting
 //! mask cannot teach them its errors.
+//!
+//! The seed frame's background cannot know what comes up to the object later: a robot's dark
+//! fingers touching a black box are, to it, box colours, and the cut took them in the frame they
+//! touched and kept them. So each band cell's colour is also scored against the background next
+//! to it in the frame being cut ([`FlowTracker::local_background`]): a colour that the warped
+//! background a few cells away holds too is no evidence for the object, and the warped mask
+//! decides there.
 
 use super::colour::{ColourModel, Samples};
 use super::cut::{Energy, cut};
@@ -47,6 +54,12 @@ pub struct FlowTracker {
     pub prior_nats: f32,
     /// Smoothness weight of the cut, nats (as [`super::segment::ClickSegmenter::smoothness`]).
     pub smoothness: f32,
+    /// Half width of the window of background cells each band cell's colour is compared with,
+    /// working-grid cells.
+    pub local_radius_cells: usize,
+    /// Only cells at least this far outside the warped mask count as its local background, so
+    /// that a warp a cell or two off does not teach it the object's own colours.
+    pub local_margin_cells: u32,
 }
 
 impl Default for FlowTracker {
@@ -57,6 +70,8 @@ impl Default for FlowTracker {
             band_cells: 6,
             prior_nats: 2.0,
             smoothness: 12.0,
+            local_radius_cells: 4,
+            local_margin_cells: 3,
         }
     }
 }
@@ -78,7 +93,48 @@ fn models(small: &Small, seed: &[f32]) -> (ColourModel, ColourModel) {
     (object.model(), background.model())
 }
 
+/// Width of the local background's Gaussian kernel, grey levels per channel: at this width its
+/// peak density times a colour bin's volume (16^3) is one, so its costs are on the histograms'
+/// scale.
+const LOCAL_SIGMA: f32 = 6.383;
+
 impl FlowTracker {
+    /// How much likelier each cell `i` of `cells` is under the colours of the background round it
+    /// than under the seed frame's `background`, nats (0 where not): a kernel density over the
+    /// cells of `frame` within [`Self::local_radius_cells`] that lie at least
+    /// [`Self::local_margin_cells`] outside the warped mask (`d_out`, cells).
+    fn local_background(
+        &self,
+        frame: &Small,
+        d_out: &[u32],
+        background: &ColourModel,
+        cells: impl Iterator<Item = usize>,
+    ) -> Vec<f32> {
+        let (w, h, r) = (frame.width, frame.height, self.local_radius_cells);
+        let inv = 1.0 / (2.0 * LOCAL_SIGMA * LOCAL_SIGMA);
+        cells
+            .map(|i| {
+                let (x, y, c) = (i % w, i / w, frame.rgb[i]);
+                let (mut density, mut n) = (0.0f32, 0usize);
+                for yy in y.saturating_sub(r)..(y + r + 1).min(h) {
+                    for j in yy * w + x.saturating_sub(r)..yy * w + (x + r + 1).min(w) {
+                        if d_out[j] >= self.local_margin_cells {
+                            let q = frame.rgb[j];
+                            let d2: f32 = (0..3).map(|k| (q[k] - c[k]).powi(2)).sum();
+                            density += (-d2 * inv).exp();
+                            n += 1;
+                        }
+                    }
+                }
+                if n == 0 {
+                    return 0.0;
+                }
+                let local_cost = -(density / n as f32).max(f32::MIN_POSITIVE).ln();
+                (background.cost(c) - local_cost).max(0.0)
+            })
+            .collect()
+    }
+
     /// `last`'s labels (fractions, working grid) carried onto `next`'s grid and re-cut.
     fn step(
         &self,
@@ -117,11 +173,14 @@ impl FlowTracker {
             factor: next.factor,
             rgb: (0..cw * ch).map(|k| next.rgb[at(k)]).collect(),
         };
-        let prior: Vec<f32> = (0..cw * ch)
-            .map(|k| self.prior_nats * (2.0 * warped[at(k)] - 1.0))
-            .collect();
         let hard: Vec<i8> = (0..cw * ch)
             .map(|k| if d_out[at(k)] > band { -1 } else { 0 })
+            .collect();
+        // The local background's better account of a colour lowers the cell's object log-odds:
+        // the same as taking the likelier of the two background models (hard cells ignore it).
+        let local = self.local_background(next, &d_out, background, (0..cw * ch).map(at));
+        let prior: Vec<f32> = (0..cw * ch)
+            .map(|k| self.prior_nats * (2.0 * warped[at(k)] - 1.0) - local[k])
             .collect();
         let labels = cut(&Energy {
             small: &crop,
@@ -242,6 +301,45 @@ mod tests {
         };
         let e = t.propagate(&[f, f], 0, &bad).unwrap_err().to_string();
         assert!(e.contains("seed mask is 4x8"), "{e}");
+    }
+
+    #[test]
+    fn a_box_coloured_finger_that_comes_to_touch_the_box_is_left_out() {
+        // A dark box on a textured table; a bar of nearly its colour comes down onto it.
+        let (w, h) = (96, 64);
+        let (dark, finger) = ([30, 30, 35], [26, 26, 30]);
+        let frames: Vec<Vec<u8>> = (0..10)
+            .map(|t| {
+                (0..w * h)
+                    .flat_map(|i| {
+                        let (x, y) = (i % w, i / w);
+                        if (30..54).contains(&x) && (24..44).contains(&y) {
+                            dark
+                        } else if (38..46).contains(&x) && y < (6 + 3 * t).min(24) {
+                            finger
+                        } else {
+                            [150 + ((x / 4 + y / 4) % 2 * 30) as u8, 120, 90]
+                        }
+                    })
+                    .collect()
+            })
+            .collect();
+        let rgb: Vec<Rgb> = frames
+            .iter()
+            .map(|d| Rgb {
+                width: w,
+                height: h,
+                data: d,
+            })
+            .collect();
+        let truth = Mask {
+            width: w,
+            height: h,
+            data: frames[0].chunks(3).map(|p| u8::from(p == dark)).collect(),
+        };
+        let masks = FlowTracker::default().propagate(&rgb, 0, &truth).unwrap();
+        let score = iou(&masks[9], &truth).unwrap();
+        assert!(score > 0.9, "IoU {score}");
     }
 
     #[test]
