@@ -10,6 +10,11 @@
 //! # Ok::<(), Box<dyn std::error::Error>>(())
 //! ```
 //!
+//! A third pass stands in for the user who watches the propagated overlay and clicks again where
+//! it went wrong: each frame whose mask falls below [`REDO_IOU`] gets a keyframe (up to
+//! [`MAX_KEYFRAMES`]), and the masks are propagated again from every keyframe
+//! ([`super::keyframes`]).
+//!
 //! The clicks are what a careful user does: the deepest point of each task object's visible
 //! region and a few more well inside it, and two negative clicks on the background a short way
 //! off its boundary, where a segmenter leaks.
@@ -21,7 +26,7 @@ use serde::Serialize;
 
 use super::frames::{Frames, FramesError};
 use super::raster::{distance_inside, regions};
-use super::{Click, LabelError, Mask, Segmenter, Tracker, iou};
+use super::{Click, LabelError, Mask, Segmenter, Tracker, iou, keyframes};
 use crate::dataset::{DatasetError, episode_paths, frame_labels, read_meta};
 use crate::meta::task_labels;
 
@@ -31,6 +36,10 @@ const POSITIVE_CLICKS: usize = 4;
 const MIN_OBJECT_PX: usize = 30;
 /// How far outside the object the negative clicks go, pixels.
 const NEGATIVE_OFFSET_PX: u32 = 12;
+/// A propagated mask this far off the truth is what a user sees going wrong and re-clicks.
+pub const REDO_IOU: f64 = 0.8;
+/// Keyframes the simulated user sets at most, frame 0 included.
+pub const MAX_KEYFRAMES: usize = 5;
 
 /// Measuring failed.
 #[derive(Debug, thiserror::Error)]
@@ -69,6 +78,12 @@ pub struct EpisodeScore {
     pub backward_iou: Vec<f64>,
     /// Mean over the frames before the middle seed.
     pub backward_mean_iou: f64,
+    /// The keyframes the simulated user set (frame 0, then where the mask went wrong).
+    pub keyframes: Vec<usize>,
+    /// IoU per frame propagated from those keyframes.
+    pub keyframed_iou: Vec<f64>,
+    pub keyframed_mean_iou: f64,
+    pub keyframed_min_iou: f64,
     /// Wall time of one segment call, ms.
     pub segment_ms: f64,
     /// Wall time of the forward propagation per frame, ms.
@@ -84,6 +99,8 @@ pub struct MeasureReport {
     pub mean_forward_iou: f64,
     pub min_forward_iou: f64,
     pub mean_backward_iou: f64,
+    pub mean_keyframed_iou: f64,
+    pub mean_keyframes: f64,
     pub mean_segment_ms: f64,
     pub mean_propagate_ms_per_frame: f64,
 }
@@ -215,6 +232,8 @@ pub fn measure(
             .map(|e| e.forward_min_iou)
             .fold(1.0, f64::min),
         mean_backward_iou: of(|e| e.backward_mean_iou),
+        mean_keyframed_iou: of(|e| e.keyframed_mean_iou),
+        mean_keyframes: of(|e| e.keyframes.len() as f64),
         mean_segment_ms: of(|e| e.segment_ms),
         mean_propagate_ms_per_frame: of(|e| e.propagate_ms_per_frame),
         episodes,
@@ -270,7 +289,30 @@ fn measure_episode(
     let (mid_mask, _, _) = clicked(segmenter, middle)?;
     let backward = tracker.propagate(&rgb, middle, &mid_mask).map_err(label)?;
     let backward_iou = score(&backward);
+
+    let visible = |k: usize| truth[k].data.iter().filter(|&&v| v != 0).count() >= MIN_OBJECT_PX;
+    let mut seeds = vec![(0, seed.clone())];
+    let mut keyframed_iou = forward_iou.clone();
+    while seeds.len() < MAX_KEYFRAMES {
+        // The first frame gone wrong that is not a keyframe already (a segmenter may fail on
+        // a frame too: it is not clicked twice).
+        let seeded = |k: usize| seeds.iter().any(|(s, _)| *s == k);
+        let Some(wrong) = (0..rgb.len())
+            .find(|&k| keyframed_iou[k] < REDO_IOU && visible(k) && !seeded(k))
+        else {
+            break;
+        };
+        let (mask, _, _) = clicked(segmenter, wrong)?;
+        seeds.push((wrong, mask));
+        seeds.sort_by_key(|(k, _)| *k);
+        let refs: Vec<(usize, &Mask)> = seeds.iter().map(|(k, m)| (*k, m)).collect();
+        keyframed_iou = score(&keyframes::propagate(tracker, &rgb, &refs).map_err(label)?);
+    }
     Ok(EpisodeScore {
+        keyframes: seeds.iter().map(|(k, _)| *k).collect(),
+        keyframed_mean_iou: mean(keyframed_iou.iter().copied()),
+        keyframed_min_iou: keyframed_iou.iter().copied().fold(1.0, f64::min),
+        keyframed_iou,
         path: path.to_owned(),
         frames: rgb.len(),
         clicks,

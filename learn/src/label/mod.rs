@@ -9,6 +9,7 @@
 mod colour;
 mod cut;
 mod flow;
+pub mod keyframes;
 mod maxflow;
 pub mod measure;
 pub mod plugin;

@@ -23,7 +23,7 @@ pub struct LabelRecord {
     pub width: usize,
     pub height: usize,
     /// The frames clicked on, in frame order, each with its clicks; every other frame's mask
-    /// was propagated from the nearest of them.
+    /// was propagated from the last of them before it (frames before the first: from the first).
     pub keyframes: Vec<KeyframeRecord>,
     /// Labelling time of the episode, from its first click to this save, s.
     pub seconds: f64,

@@ -3,15 +3,15 @@
 //! each [`RequestError`] to its HTTP status.
 //!
 //! Every frame the user clicks on is a keyframe with its own clicks and mask, so a mask can be
-//! corrected where the object was occluded, changed or appeared late. Propagation gives each
-//! frame the mask of its nearest keyframe ([`regions`]): tracking error grows with the distance
-//! tracked, and one tracker call per keyframe over its own frames tracks every frame once.
+//! corrected where the object was occluded, changed or appeared late. Propagation carries each
+//! keyframe's mask forwards to the next (the first one's also back to frame 0:
+//! [`keyframes::regions`]), one tracker call per keyframe over its own frames.
 
-use std::ops::Range;
 use std::time::{SystemTime, UNIX_EPOCH};
 
 use super::encode::{overlay_png, png_bytes};
 use super::frames::Frames;
+use super::keyframes;
 use super::queue::{Entry, Queue, QueueError, Work};
 use super::save::{KeyframeRecord, LabelRecord, save};
 use super::{Click, Mask, Rgb, Segmenter, Tracker};
@@ -251,29 +251,20 @@ impl Labelling {
                 entry.name
             )));
         }
-        let keyframes: Vec<usize> = seeds.iter().map(|(frame, _)| *frame).collect();
         let all = frames.all();
-        let mut masks = Vec::with_capacity(all.len());
-        for ((keyframe, mask), region) in seeds.iter().zip(regions(&keyframes, all.len())) {
-            let part = &all[region.clone()];
-            masks.extend(track(
-                &mut self.tracker,
-                part,
-                *keyframe,
-                region.start,
-                mask,
-            )?);
-        }
+        let name = &self.tracker.name;
+        let masks = keyframes::propagate(&mut *self.tracker.inner, &all, &seeds)
+            .map_err(|e| RequestError::Failed(format!("tracker {name}, {e}")))?;
         for m in &masks {
             check_mask(m, frames, &self.tracker.name)?;
         }
-        work.changed();
-        work.propagated = Some(masks);
         let message = format!(
             "propagated from {} keyframes over {} frames",
-            keyframes.len(),
+            seeds.len(),
             all.len()
         );
+        work.changed();
+        work.propagated = Some(masks);
         Ok(state_of(episode, entry, message))
     }
 
@@ -335,49 +326,6 @@ fn page_frame(index: usize, frames: usize) -> String {
     format!("frame {}/{frames}", index + 1)
 }
 
-/// Splits frames `0..frames` among `keyframes` (ascending, each below `frames`): each frame
-/// goes to its nearest keyframe, the earlier one on a tie, so the first keyframe also takes
-/// every frame before it and the last every frame after it. One range per keyframe, in order.
-fn regions(keyframes: &[usize], frames: usize) -> Vec<Range<usize>> {
-    let mut start = 0;
-    (keyframes.iter().enumerate())
-        .map(|(i, &k)| {
-            let end = keyframes
-                .get(i + 1)
-                .map_or(frames, |&next| (k + next) / 2 + 1);
-            let region = start..end;
-            start = end;
-            region
-        })
-        .collect()
-}
-
-/// The tracker's masks for `part`, the frames from `first` on, seeded with `mask` on frame
-/// `keyframe`; a wrong count is an error naming the keyframe and its frames.
-fn track(
-    tracker: &mut Named<dyn Tracker + Send>,
-    part: &[Rgb<'_>],
-    keyframe: usize,
-    first: usize,
-    mask: &Mask,
-) -> Result<Vec<Mask>, RequestError> {
-    let (name, last) = (&tracker.name, first + part.len().saturating_sub(1));
-    let masks = (tracker.inner.propagate(part, keyframe - first, mask)).map_err(|e| {
-        RequestError::Failed(format!(
-            "tracker {name}, from keyframe {keyframe} over frames {first}..={last}: {e}"
-        ))
-    })?;
-    if masks.len() != part.len() {
-        return Err(RequestError::Failed(format!(
-            "tracker {name} returned {} masks for the {} frames {first}..={last} of keyframe \
-             {keyframe}",
-            masks.len(),
-            part.len()
-        )));
-    }
-    Ok(masks)
-}
-
 /// Every keyframe's clicks, as `label.json` and the page list them.
 fn keyframe_records(work: &Work) -> Vec<KeyframeRecord> {
     (work.keyframes().iter())
@@ -417,24 +365,5 @@ fn state_of(episode: usize, entry: &Entry, message: String) -> EpisodeState {
         timing: work.timer.running(),
         done: entry.done,
         message,
-    }
-}
-
-#[cfg(test)]
-mod tests {
-    use super::regions;
-
-    #[test]
-    fn each_frame_goes_to_its_nearest_keyframe_and_ties_to_the_earlier() {
-        let bounds = |keyframes: &[usize], frames| -> Vec<(usize, usize)> {
-            (regions(keyframes, frames).iter())
-                .map(|r| (r.start, r.end))
-                .collect()
-        };
-        assert_eq!(bounds(&[0], 3), [(0, 3)]);
-        assert_eq!(bounds(&[2], 5), [(0, 5)]);
-        assert_eq!(bounds(&[2, 5], 8), [(0, 4), (4, 8)]);
-        assert_eq!(bounds(&[2, 6], 8), [(0, 5), (5, 8)]);
-        assert_eq!(bounds(&[3, 4, 7], 8), [(0, 4), (4, 6), (6, 8)]);
     }
 }

@@ -330,7 +330,7 @@ impl crate::label::Tracker for Copies {
 }
 
 #[test]
-fn each_frame_takes_the_mask_of_its_nearest_keyframe_and_label_json_lists_them() {
+fn each_frame_takes_the_mask_of_the_keyframe_before_it_and_label_json_lists_them() {
     let dir = tempfile::tempdir().unwrap();
     let path = episode(dir.path());
     let calls = std::sync::Arc::default();
@@ -364,8 +364,9 @@ fn each_frame_takes_the_mask_of_its_nearest_keyframe_and_label_json_lists_them()
 
     let (status, state) = post(port, "/api/ep/0/propagate", "{}");
     assert_eq!(status, 200, "{state}");
-    // One call per keyframe over the frames nearest it: 0..=2 from frame 1, 3..=5 from 4.
-    assert_eq!(*calls.lock().unwrap(), [(3, 1), (3, 1)]);
+    // One call per keyframe over its frames: 0..=3 from frame 1 (seed at 1 of them), 4..=5
+    // from 4 (seed at 0).
+    assert_eq!(*calls.lock().unwrap(), [(4, 1), (2, 0)]);
     let (status, state) = post(port, "/api/ep/0/save", "{}");
     assert_eq!(status, 200, "{state}");
 
@@ -378,7 +379,7 @@ fn each_frame_takes_the_mask_of_its_nearest_keyframe_and_label_json_lists_them()
             on(&mask, (50, 30)),
             on(&mask, (40, 30)),
         );
-        let want = if t <= 2 {
+        let want = if t <= 3 {
             (true, false, false)
         } else {
             (false, true, false)
