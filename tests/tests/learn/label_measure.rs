@@ -81,3 +81,60 @@ fn clicked_seeds_and_propagated_masks_stay_close_to_the_truth() {
         report.mean_segment_ms
     );
 }
+
+/// Robot demos of this seed measured forward mean 0.935 and lowest frame 0.783 (the last
+/// frames, where the lifting gripper uncovers the box), backward 0.928; before the tracker
+/// looked at the background next to each cell, the gripper's finger was taken into the mask
+/// (0.823 and 0.686).
+const ROBOT_MEAN_IOU: f64 = 0.91;
+const ROBOT_FRAME_IOU: f64 = 0.75;
+
+#[test]
+fn a_robot_demo_keeps_the_box_apart_from_the_gripper_pushing_it() {
+    let _one = flowrt_tests::exclusive();
+    let dir = tempfile::tempdir().unwrap();
+    let out = command("flowrt")
+        .args([
+            "demos",
+            "--task",
+            "1",
+            "--episodes",
+            "1",
+            "--seed",
+            "1000",
+            "--out",
+        ])
+        .arg(dir.path())
+        .output()
+        .expect("flowrt runs");
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let paths = [dir.path().to_owned()];
+    let report = measure(
+        &paths,
+        &mut ClickSegmenter::default(),
+        &mut FlowTracker::default(),
+    )
+    .unwrap();
+    let e = &report.episodes[0];
+    println!("{}", serde_json::to_string(&report).unwrap());
+    assert!(e.seed_iou >= SEED_IOU, "seed IoU {}", e.seed_iou);
+    assert!(
+        e.forward_mean_iou >= ROBOT_MEAN_IOU,
+        "forward mean {}",
+        e.forward_mean_iou
+    );
+    assert!(
+        e.forward_min_iou >= ROBOT_FRAME_IOU,
+        "forward min {}",
+        e.forward_min_iou
+    );
+    assert!(
+        e.backward_mean_iou >= ROBOT_MEAN_IOU,
+        "backward mean {}",
+        e.backward_mean_iou
+    );
+}

@@ -14,7 +14,16 @@ fn a_human_recording_is_a_demo_episode_the_predictor_trains_on() {
     std::fs::write(&config, format!("[bus]\nnamespace = \"{namespace}\"\n")).unwrap();
     let out = dir.path().join("human");
     let run = command("flowrt")
-        .args(["record", "--embodiment", "human", "--task", "3", "--start", "--seconds", "4"])
+        .args([
+            "record",
+            "--embodiment",
+            "human",
+            "--task",
+            "3",
+            "--start",
+            "--seconds",
+            "4",
+        ])
         .arg("--out")
         .arg(&out)
         .arg("--config")
@@ -34,12 +43,18 @@ fn a_human_recording_is_a_demo_episode_the_predictor_trains_on() {
         .collect();
     assert_eq!(files.len(), 1, "{stdout}\n{stderr}");
     let info = Recording::open(&files[0]).unwrap().info().unwrap();
-    assert_eq!(info.summary.get("embodiment").map(String::as_str), Some("human"));
+    assert_eq!(
+        info.summary.get("embodiment").map(String::as_str),
+        Some("human")
+    );
     assert_eq!(
         info.summary.get("instruction").map(String::as_str),
         Some("push the black box to the right blue point")
     );
-    assert!(info.messages.get("/frames/agent").is_some_and(|n| *n >= 20), "{info:?}");
+    assert!(
+        info.messages.get("/frames/agent").is_some_and(|n| *n >= 20),
+        "{info:?}"
+    );
     assert!(!info.messages.contains_key("/actions"), "{info:?}");
     // The staging directory of the raw recording is gone once its demo is written.
     assert_eq!(std::fs::read_dir(&out).unwrap().count(), 1);
@@ -48,17 +63,35 @@ fn a_human_recording_is_a_demo_episode_the_predictor_trains_on() {
     assert_eq!(episodes.len(), 1);
     assert_eq!(episodes[0].meta.embodiment, Embodiment::Human);
     assert!(episodes[0].steps.len() >= 20);
-    assert!(episodes[0].steps.iter().all(|s| s.chunk.is_none() && s.proprio.is_none()));
+    assert!(
+        episodes[0]
+            .steps
+            .iter()
+            .all(|s| s.chunk.is_none() && s.proprio.is_none())
+    );
 
     let trained = command("flowrt")
-        .args(["train", "predictor", "--steps", "1", "--held-out", "0", "--checkpoint-every", "0"])
+        .args([
+            "train",
+            "predictor",
+            "--steps",
+            "1",
+            "--held-out",
+            "0",
+            "--checkpoint-every",
+            "0",
+        ])
         .arg("--data")
         .arg(&out)
         .arg("--out")
         .arg(dir.path().join("predictor.safetensors"))
         .output()
         .unwrap();
-    assert!(trained.status.success(), "{}", String::from_utf8_lossy(&trained.stderr));
+    assert!(
+        trained.status.success(),
+        "{}",
+        String::from_utf8_lossy(&trained.stderr)
+    );
 }
 
 #[test]

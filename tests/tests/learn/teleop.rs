@@ -46,7 +46,9 @@ impl SpaceMouse {
     /// All six axes, raw counts as a 3Dconnexion device reports them (x right, y toward the
     /// operator, z down: the input layer turns them into its right/forward/up frame).
     fn axes(&mut self, counts: [i32; 6]) {
-        let records: Vec<[u8; 24]> = (0..6u16).map(|c| record(EV_ABS, c, counts[c as usize])).collect();
+        let records: Vec<[u8; 24]> = (0..6u16)
+            .map(|c| record(EV_ABS, c, counts[c as usize]))
+            .collect();
         self.frame(&records);
     }
 
@@ -142,15 +144,23 @@ fn deployment(dir: &Path) -> (std::path::PathBuf, String, rt_config::Config) {
 fn teleop(dir: &Path, config: &Path, device: &str, out: &Path) -> std::process::Command {
     let stderr = File::create(dir.join("teleop.err")).unwrap();
     let mut cmd = command("flowrt");
-    cmd.args(["teleop", "--task", "1", "--seconds", "240", "--device", device])
-        .arg("--out")
-        .arg(out)
-        .arg("--config")
-        .arg(config)
-        .arg("--log-dir")
-        .arg(dir.join("logs"))
-        .stdout(std::process::Stdio::piped())
-        .stderr(stderr);
+    cmd.args([
+        "teleop",
+        "--task",
+        "1",
+        "--seconds",
+        "240",
+        "--device",
+        device,
+    ])
+    .arg("--out")
+    .arg(out)
+    .arg("--config")
+    .arg(config)
+    .arg("--log-dir")
+    .arg(dir.join("logs"))
+    .stdout(std::process::Stdio::piped())
+    .stderr(stderr);
     cmd
 }
 
@@ -168,7 +178,11 @@ fn a_spacemouse_stream_drives_the_arm_records_episodes_and_its_loss_stops_the_ar
     let mut child = KillOnDrop(child);
     // Blocks until flowrt teleop opens the device, which it does before anything starts.
     let mut mouse = SpaceMouse(File::options().write(true).open(&fifo).unwrap());
-    let bus = Bus::builder().namespace(&namespace).name("teleop_test").create().unwrap();
+    let bus = Bus::builder()
+        .namespace(&namespace)
+        .name("teleop_test")
+        .create()
+        .unwrap();
     let sub: Subscriber<RobotState> = bus.subscriber(topic::ROBOT_STATE).create().unwrap();
     state(&sub, Duration::from_secs(240));
     let log = || std::fs::read_to_string(dir.path().join("teleop.err")).unwrap_or_default();
@@ -214,7 +228,11 @@ fn a_spacemouse_stream_drives_the_arm_records_episodes_and_its_loss_stops_the_ar
         .last()
         .map_or(lost_ns, |w| w[4].0);
     // The arm, as the controller reports it.
-    let arm_rest_ns = after.iter().rev().find(|s| s.1 > 0.001).map_or(lost_ns, |s| s.0);
+    let arm_rest_ns = after
+        .iter()
+        .rev()
+        .find(|s| s.1 > 0.001)
+        .map_or(lost_ns, |s| s.0);
     let ms = |t: u64| t.saturating_sub(lost_ns) as f64 * 1e-6;
     // The time this VM stalled the servo (its robot/state went quiet for longer than a
     // period), measured, goes on top of each budget.
@@ -260,19 +278,38 @@ fn a_spacemouse_stream_drives_the_arm_records_episodes_and_its_loss_stops_the_ar
     assert_eq!(s.get("embodiment").map(String::as_str), Some("robot"));
     assert_eq!(s.get("labels").map(String::as_str), Some("executed"));
     assert!(s.contains_key("trimmed_to_unix_ns"), "{s:?}");
-    let kept: f64 = stdout.lines().next().and_then(|l| l.split("kept_s=").nth(1))
-        .and_then(|v| v.split_whitespace().next()).and_then(|v| v.parse().ok()).unwrap();
+    let kept: f64 = stdout
+        .lines()
+        .next()
+        .and_then(|l| l.split("kept_s=").nth(1))
+        .and_then(|v| v.split_whitespace().next())
+        .and_then(|v| v.parse().ok())
+        .unwrap();
     assert!(kept < 4.5, "the static head and tail stayed: {stdout}");
     let fault = Recording::open(&files[1]).unwrap().info().unwrap().summary;
-    assert!(fault.get("fault").is_some_and(|f| f.contains("input device lost")), "{fault:?}");
+    assert!(
+        fault
+            .get("fault")
+            .is_some_and(|f| f.contains("input device lost")),
+        "{fault:?}"
+    );
 
     // Training reads episode 1 as robot steps with chunk labels, and skips the faulted one.
     let episodes = load(&[out.clone()], &LoadOptions::tiny()).unwrap();
     assert_eq!(episodes.len(), 1);
     let steps = &episodes[0].steps;
     let labelled: Vec<_> = steps.iter().filter_map(|s| s.chunk.as_ref()).collect();
-    assert!(labelled.len() >= 10, "{} labelled steps of {}", labelled.len(), steps.len());
-    assert!(steps.iter().all(|s| s.proprio.is_some() && s.hand.is_some()));
+    assert!(
+        labelled.len() >= 10,
+        "{} labelled steps of {}",
+        labelled.len(),
+        steps.len()
+    );
+    assert!(
+        steps
+            .iter()
+            .all(|s| s.proprio.is_some() && s.hand.is_some())
+    );
     // Somewhere the label pushes along +x, as the operator did.
     assert!(labelled.iter().any(|c| c[0][0] > 0.005), "{labelled:?}");
     let all = load(
@@ -297,7 +334,11 @@ fn the_keyboard_in_a_terminal_drives_the_arm_and_q_ends_the_session() {
         .spawn()
         .unwrap();
     let mut child = KillOnDrop(child);
-    let bus = Bus::builder().namespace(&namespace).name("teleop_keys").create().unwrap();
+    let bus = Bus::builder()
+        .namespace(&namespace)
+        .name("teleop_keys")
+        .create()
+        .unwrap();
     let sub: Subscriber<RobotState> = bus.subscriber(topic::ROBOT_STATE).create().unwrap();
     let p0 = state(&sub, Duration::from_secs(240)).tcp_pose;
     // Holding `w` (forward): the terminal's auto-repeat, about 30 presses a second.
@@ -309,7 +350,12 @@ fn the_keyboard_in_a_terminal_drives_the_arm_and_q_ends_the_session() {
     std::thread::sleep(Duration::from_millis(1500));
     let p1 = state(&sub, Duration::from_secs(1)).tcp_pose;
     let err = || std::fs::read_to_string(dir.path().join("teleop.err")).unwrap_or_default();
-    assert!(p1[0] - p0[0] > 0.08, "moved {:?}\n{}", [p1[0] - p0[0], p1[1] - p0[1]], err());
+    assert!(
+        p1[0] - p0[0] > 0.08,
+        "moved {:?}\n{}",
+        [p1[0] - p0[0], p1[1] - p0[1]],
+        err()
+    );
     assert!((p1[1] - p0[1]).abs() < 0.01);
     master.write_all(b"q").unwrap();
     let status = child.0.wait().unwrap();
@@ -322,11 +368,22 @@ fn pty() -> (File, std::process::Stdio) {
     let (mut master, mut slave) = (0, 0);
     // SAFETY: openpty writes two fds it opened; null name, termios and winsize are allowed.
     let rc = unsafe {
-        libc::openpty(&mut master, &mut slave, std::ptr::null_mut(), std::ptr::null(), std::ptr::null())
+        libc::openpty(
+            &mut master,
+            &mut slave,
+            std::ptr::null_mut(),
+            std::ptr::null(),
+            std::ptr::null(),
+        )
     };
     assert_eq!(rc, 0, "openpty");
     // SAFETY: both fds were just opened by openpty and are owned here alone.
-    unsafe { (File::from_raw_fd(master), std::process::Stdio::from_raw_fd(slave)) }
+    unsafe {
+        (
+            File::from_raw_fd(master),
+            std::process::Stdio::from_raw_fd(slave),
+        )
+    }
 }
 
 #[test]
@@ -342,7 +399,11 @@ fn a_malformed_event_stream_ends_the_session_naming_it_and_keeps_the_episode() {
         .unwrap();
     let mut child = KillOnDrop(child);
     let mut mouse = SpaceMouse(File::options().write(true).open(&fifo).unwrap());
-    let bus = Bus::builder().namespace(&namespace).name("teleop_bad").create().unwrap();
+    let bus = Bus::builder()
+        .namespace(&namespace)
+        .name("teleop_bad")
+        .create()
+        .unwrap();
     let sub: Subscriber<RobotState> = bus.subscriber(topic::ROBOT_STATE).create().unwrap();
     state(&sub, Duration::from_secs(240));
     mouse.click_button_2();
@@ -356,5 +417,10 @@ fn a_malformed_event_stream_ends_the_session_naming_it_and_keeps_the_episode() {
     let files = demos(&out);
     assert_eq!(files.len(), 1, "the episode is kept: {err}");
     let summary = Recording::open(&files[0]).unwrap().info().unwrap().summary;
-    assert!(summary.get("fault").is_some_and(|f| f.contains("malformed")), "{summary:?}");
+    assert!(
+        summary
+            .get("fault")
+            .is_some_and(|f| f.contains("malformed")),
+        "{summary:?}"
+    );
 }
