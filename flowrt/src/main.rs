@@ -269,7 +269,9 @@ fn print_saved(saved: &[flowrt_learn::teleop::episodes::Saved]) {
             s.path.display(),
             s.kept_s,
             s.recorded_s,
-            s.fault.as_ref().map_or(String::new(), |f| format!(" fault={f:?}"))
+            s.fault
+                .as_ref()
+                .map_or(String::new(), |f| format!(" fault={f:?}"))
         );
     }
 }

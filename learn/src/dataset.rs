@@ -28,9 +28,9 @@ use foxglove::Decode;
 use rt_config::{ActionFrame, Rotation};
 
 pub use super::error::DatasetError;
+use super::executed::{RecordedChunk, executed, label};
 use super::human_masks::ExternalMasks;
 pub use super::mask::task_mask;
-use super::executed::{RecordedChunk, executed, label};
 use super::meta::{Embodiment, EpisodeMeta, Labels, task_labels};
 use flowrt_episode::{Channel, ReadError, Recording, json};
 use flowrt_infer::preprocess::Preprocessor;

@@ -182,8 +182,14 @@ mod tests {
         let masks = ExternalMasks::find(&episode).unwrap();
         let grey = (png::ColorType::Grayscale, png::BitDepth::Eight);
         write_png(&masks.path(0), (4, 4), grey, None, &[255; 16]);
-        let e = masks.masks(0, (640, 480), &[(8, 8)]).unwrap_err().to_string();
-        assert!(e.contains("000000.png") && e.contains("4x4") && e.contains("640x480"), "{e}");
+        let e = masks
+            .masks(0, (640, 480), &[(8, 8)])
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.contains("000000.png") && e.contains("4x4") && e.contains("640x480"),
+            "{e}"
+        );
         // Half the frame's size, the same field of view.
         write_png(&masks.path(1), (4, 3), grey, None, &[255; 12]);
         let m = masks.masks(1, (640, 480), &[(3, 4)]).unwrap();

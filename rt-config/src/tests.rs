@@ -383,8 +383,9 @@ fn a_teleop_speed_the_servo_cannot_reach_is_refused_naming_both_keys() {
         e.contains("teleop.max_lin_m_s") && e.contains("servo.max_lin_vel_m_s"),
         "{e}"
     );
-    let e = errors("[teleop]\nh_e = 2\n[cadence]\naction_dt_ms = 10\nexec_latency_ms = 25\nh_e = 4\n")
-        .to_string();
+    let e =
+        errors("[teleop]\nh_e = 2\n[cadence]\naction_dt_ms = 10\nexec_latency_ms = 25\nh_e = 4\n")
+            .to_string();
     assert!(e.contains("teleop.h_e * cadence.action_dt_ms"), "{e}");
 }
 
@@ -393,5 +394,9 @@ fn recorder_episodes_are_timed_unless_commanded() {
     assert_eq!(load("").unwrap().recorder.episodes, crate::Episodes::Timed);
     let cfg = load("[recorder]\nepisodes = \"commanded\"\n").unwrap();
     assert_eq!(cfg.recorder.episodes, crate::Episodes::Commanded);
-    assert!(errors("[recorder]\nepisodes = \"manual\"\n").to_string().contains("recorder.episodes"));
+    assert!(
+        errors("[recorder]\nepisodes = \"manual\"\n")
+            .to_string()
+            .contains("recorder.episodes")
+    );
 }

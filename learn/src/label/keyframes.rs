@@ -36,8 +36,14 @@ pub fn propagate(
     for ((keyframe, mask), region) in seeds.iter().zip(regions(&keyframes, frames.len())) {
         let (first, last) = (region.start, region.end.saturating_sub(1));
         let part = &frames[region];
-        let within = |e| LabelError::Invalid(format!("from keyframe {keyframe} over frames {first}..={last}: {e}"));
-        let got = tracker.propagate(part, keyframe - first, mask).map_err(within)?;
+        let within = |e| {
+            LabelError::Invalid(format!(
+                "from keyframe {keyframe} over frames {first}..={last}: {e}"
+            ))
+        };
+        let got = tracker
+            .propagate(part, keyframe - first, mask)
+            .map_err(within)?;
         if got.len() != part.len() {
             return Err(LabelError::Invalid(format!(
                 "returned {} masks for the {} frames {first}..={last} of keyframe {keyframe}",

@@ -297,8 +297,8 @@ fn measure_episode(
         // The first frame gone wrong that is not a keyframe already (a segmenter may fail on
         // a frame too: it is not clicked twice).
         let seeded = |k: usize| seeds.iter().any(|(s, _)| *s == k);
-        let Some(wrong) = (0..rgb.len())
-            .find(|&k| keyframed_iou[k] < REDO_IOU && visible(k) && !seeded(k))
+        let Some(wrong) =
+            (0..rgb.len()).find(|&k| keyframed_iou[k] < REDO_IOU && visible(k) && !seeded(k))
         else {
             break;
         };

@@ -74,6 +74,40 @@ pub trait Tracker {
     ) -> Result<Vec<Mask>, LabelError>;
 }
 
+/// The size of the frames a [`Tracker`] is asked to propagate `mask` over from frame `seed`:
+/// every frame well-formed and of one size, the seed among them, the mask of their size.
+pub fn check_propagate(
+    frames: &[Rgb<'_>],
+    seed: usize,
+    mask: &Mask,
+) -> Result<(usize, usize), LabelError> {
+    let Some(first) = frames.get(seed) else {
+        return Err(LabelError::Invalid(format!(
+            "seed frame {seed} is not among the {} frames",
+            frames.len()
+        )));
+    };
+    let (w, h) = (first.width, first.height);
+    for (i, f) in frames.iter().enumerate() {
+        check_frame(*f, &format!("frame {i}"))?;
+        if (f.width, f.height) != (w, h) {
+            return Err(LabelError::Invalid(format!(
+                "frame {i} is {}x{} but the seed frame is {w}x{h}: an episode's frames share one size",
+                f.width, f.height
+            )));
+        }
+    }
+    if (mask.width, mask.height, mask.data.len()) != (w, h, w * h) {
+        return Err(LabelError::Invalid(format!(
+            "the seed mask is {}x{} ({} bytes) but the frames are {w}x{h}",
+            mask.width,
+            mask.height,
+            mask.data.len()
+        )));
+    }
+    Ok((w, h))
+}
+
 /// Labelling failed.
 #[derive(Debug, thiserror::Error)]
 pub enum LabelError {
@@ -113,5 +147,9 @@ pub fn iou(a: &Mask, b: &Mask) -> Option<f64> {
         inter += usize::from(x != 0 && y != 0);
         union += usize::from(x != 0 || y != 0);
     }
-    Some(if union == 0 { 1.0 } else { inter as f64 / union as f64 })
+    Some(if union == 0 {
+        1.0
+    } else {
+        inter as f64 / union as f64
+    })
 }

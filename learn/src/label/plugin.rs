@@ -43,7 +43,7 @@ use serde_json::{Value, json};
 
 mod frame;
 
-use super::{Click, LabelError, Mask, Rgb, Segmenter, Tracker, check_frame};
+use super::{Click, LabelError, Mask, Rgb, Segmenter, Tracker, check_frame, check_propagate};
 pub use frame::{FrameError, read_message, write_message};
 
 /// The protocol version this side speaks.
@@ -372,28 +372,7 @@ impl Tracker for PluginTracker {
         seed: usize,
         mask: &Mask,
     ) -> Result<Vec<Mask>, LabelError> {
-        let Some(first) = frames.get(seed) else {
-            return Err(LabelError::Invalid(format!(
-                "seed frame {seed} is not among the {} frames",
-                frames.len()
-            )));
-        };
-        let (w, h) = (first.width, first.height);
-        for (i, f) in frames.iter().enumerate() {
-            check_frame(*f, &format!("frame {i}"))?;
-            if (f.width, f.height) != (w, h) {
-                return Err(LabelError::Invalid(format!(
-                    "frame {i} is {}x{} but the seed frame is {w}x{h}",
-                    f.width, f.height
-                )));
-            }
-        }
-        if (mask.width, mask.height, mask.data.len()) != (w, h, w * h) {
-            return Err(LabelError::Invalid(format!(
-                "the seed mask is {}x{} but the frames are {w}x{h}",
-                mask.width, mask.height
-            )));
-        }
+        let (w, h) = check_propagate(frames, seed, mask)?;
         let header = json!({
             "op": "propagate", "width": w, "height": h, "frames": frames.len(), "seed": seed,
         });

@@ -40,7 +40,7 @@ use super::colour::{ColourModel, Samples};
 use super::cut::{Energy, cut};
 use super::flow::{FlowOptions, Grey, flow, sample};
 use super::raster::{Small, distance_inside, factor_for, grow_mask, regions, shrink, shrink_mask};
-use super::{LabelError, Mask, Rgb, Tracker, check_frame};
+use super::{LabelError, Mask, Rgb, Tracker, check_propagate};
 
 /// Optical-flow propagation with colour refinement (see the module doc).
 #[derive(Debug, Clone)]
@@ -216,30 +216,7 @@ impl Tracker for FlowTracker {
         seed: usize,
         mask: &Mask,
     ) -> Result<Vec<Mask>, LabelError> {
-        let Some(first) = frames.get(seed) else {
-            return Err(LabelError::Invalid(format!(
-                "seed frame {seed} is not among the {} frames",
-                frames.len()
-            )));
-        };
-        let (fw, fh) = (first.width, first.height);
-        for (i, f) in frames.iter().enumerate() {
-            check_frame(*f, &format!("frame {i}"))?;
-            if (f.width, f.height) != (fw, fh) {
-                return Err(LabelError::Invalid(format!(
-                    "frame {i} is {}x{} but the seed frame is {fw}x{fh}: an episode's frames share one size",
-                    f.width, f.height
-                )));
-            }
-        }
-        if (mask.width, mask.height, mask.data.len()) != (fw, fh, fw * fh) {
-            return Err(LabelError::Invalid(format!(
-                "the seed mask is {}x{} ({} bytes) but the frames are {fw}x{fh}",
-                mask.width,
-                mask.height,
-                mask.data.len()
-            )));
-        }
+        let (fw, fh) = check_propagate(frames, seed, mask)?;
         let factor = factor_for(fw, fh, self.max_pixels);
         let small: Vec<Small> = frames.iter().map(|f| shrink(*f, factor)).collect();
         let grey: Vec<Grey> = small

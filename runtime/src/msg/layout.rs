@@ -14,7 +14,8 @@ use iceoryx2::prelude::ZeroCopySend;
 
 use super::{
     ActionChunk, CameraId, EventKind, FlowEncoding, FlowHeader, FrameHeader, InferRequest,
-    PixelFormat, ProducerTiming, Reason, RecorderAction, RecorderCommand, RobotState, ServoEvent, Stamp, WorldObject, WorldState,
+    PixelFormat, ProducerTiming, Reason, RecorderAction, RecorderCommand, RobotState, ServoEvent,
+    Stamp, WorldObject, WorldState,
 };
 
 /// One field of a message type.

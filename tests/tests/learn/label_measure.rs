@@ -13,20 +13,14 @@ const SEED_IOU: f64 = 0.90;
 const MEAN_IOU: f64 = 0.90;
 const FRAME_IOU: f64 = 0.85;
 
-#[test]
-fn clicked_seeds_and_propagated_masks_stay_close_to_the_truth() {
+/// `flowrt demos` with `args` into a fresh directory, measured with the built-in segmenter and
+/// tracker.
+fn measured(args: &[&str]) -> flowrt_learn::label::measure::MeasureReport {
     let dir = tempfile::tempdir().unwrap();
     let out = command("flowrt")
-        .args([
-            "demos",
-            "--task",
-            "1",
-            "--episodes",
-            "4",
-            "--embodiment",
-            "human",
-        ])
-        .args(["--behavior", "mixed", "--seed", "1000", "--out"])
+        .arg("demos")
+        .args(args)
+        .arg("--out")
         .arg(dir.path())
         .output()
         .expect("flowrt runs");
@@ -35,14 +29,30 @@ fn clicked_seeds_and_propagated_masks_stay_close_to_the_truth() {
         "{}",
         String::from_utf8_lossy(&out.stderr)
     );
-    let paths = [dir.path().to_owned()];
     let report = measure(
-        &paths,
+        &[dir.path().to_owned()],
         &mut ClickSegmenter::default(),
         &mut FlowTracker::default(),
     )
     .unwrap();
     println!("{}", serde_json::to_string(&report).unwrap());
+    report
+}
+
+#[test]
+fn clicked_seeds_and_propagated_masks_stay_close_to_the_truth() {
+    let report = measured(&[
+        "--task",
+        "1",
+        "--episodes",
+        "4",
+        "--embodiment",
+        "human",
+        "--behavior",
+        "mixed",
+        "--seed",
+        "1000",
+    ]);
     assert_eq!(report.episodes.len(), 4);
     for e in &report.episodes {
         let name = e.path.file_name().unwrap().to_string_lossy();
@@ -92,35 +102,8 @@ const ROBOT_FRAME_IOU: f64 = 0.75;
 #[test]
 fn a_robot_demo_keeps_the_box_apart_from_the_gripper_pushing_it() {
     let _one = flowrt_tests::exclusive();
-    let dir = tempfile::tempdir().unwrap();
-    let out = command("flowrt")
-        .args([
-            "demos",
-            "--task",
-            "1",
-            "--episodes",
-            "1",
-            "--seed",
-            "1000",
-            "--out",
-        ])
-        .arg(dir.path())
-        .output()
-        .expect("flowrt runs");
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    let paths = [dir.path().to_owned()];
-    let report = measure(
-        &paths,
-        &mut ClickSegmenter::default(),
-        &mut FlowTracker::default(),
-    )
-    .unwrap();
+    let report = measured(&["--task", "1", "--episodes", "1", "--seed", "1000"]);
     let e = &report.episodes[0];
-    println!("{}", serde_json::to_string(&report).unwrap());
     assert!(e.seed_iou >= SEED_IOU, "seed IoU {}", e.seed_iou);
     assert!(
         e.forward_mean_iou >= ROBOT_MEAN_IOU,

@@ -164,27 +164,66 @@ fn teleop(dir: &Path, config: &Path, device: &str, out: &Path) -> std::process::
     cmd
 }
 
+/// `flowrt teleop` reading a FIFO, up and publishing robot state.
+struct FifoSession {
+    dir: tempfile::TempDir,
+    out: std::path::PathBuf,
+    cfg: rt_config::Config,
+    child: KillOnDrop,
+    mouse: SpaceMouse,
+    sub: Subscriber<RobotState>,
+    _bus: Bus,
+}
+
+impl FifoSession {
+    fn start() -> Self {
+        let dir = tempfile::tempdir().unwrap();
+        let fifo = dir.path().join("spacemouse");
+        mkfifo(&fifo);
+        let out = dir.path().join("demos");
+        let (config, namespace, cfg) = deployment(dir.path());
+        let child = teleop(dir.path(), &config, fifo.to_str().unwrap(), &out)
+            .spawn()
+            .unwrap();
+        let child = KillOnDrop(child);
+        // Blocks until flowrt teleop opens the device, which it does before anything starts.
+        let mouse = SpaceMouse(File::options().write(true).open(&fifo).unwrap());
+        let bus = Bus::builder()
+            .namespace(&namespace)
+            .name("teleop_test")
+            .create()
+            .unwrap();
+        let sub: Subscriber<RobotState> = bus.subscriber(topic::ROBOT_STATE).create().unwrap();
+        state(&sub, Duration::from_secs(240));
+        Self {
+            dir,
+            out,
+            cfg,
+            child,
+            mouse,
+            sub,
+            _bus: bus,
+        }
+    }
+
+    /// What flowrt teleop wrote to stderr so far.
+    fn log(&self) -> String {
+        std::fs::read_to_string(self.dir.path().join("teleop.err")).unwrap_or_default()
+    }
+}
+
 #[test]
 fn a_spacemouse_stream_drives_the_arm_records_episodes_and_its_loss_stops_the_arm() {
     let _one = flowrt_tests::exclusive();
-    let dir = tempfile::tempdir().unwrap();
-    let fifo = dir.path().join("spacemouse");
-    mkfifo(&fifo);
-    let out = dir.path().join("demos");
-    let (config, namespace, cfg) = deployment(dir.path());
-    let child = teleop(dir.path(), &config, fifo.to_str().unwrap(), &out)
-        .spawn()
-        .unwrap();
-    let mut child = KillOnDrop(child);
-    // Blocks until flowrt teleop opens the device, which it does before anything starts.
-    let mut mouse = SpaceMouse(File::options().write(true).open(&fifo).unwrap());
-    let bus = Bus::builder()
-        .namespace(&namespace)
-        .name("teleop_test")
-        .create()
-        .unwrap();
-    let sub: Subscriber<RobotState> = bus.subscriber(topic::ROBOT_STATE).create().unwrap();
-    state(&sub, Duration::from_secs(240));
+    let FifoSession {
+        dir,
+        out,
+        cfg,
+        mut child,
+        mut mouse,
+        sub,
+        ..
+    } = FifoSession::start();
     let log = || std::fs::read_to_string(dir.path().join("teleop.err")).unwrap_or_default();
 
     // Episode 1: rest, push the cap forward for 2 s, rest.
@@ -389,32 +428,17 @@ fn pty() -> (File, std::process::Stdio) {
 #[test]
 fn a_malformed_event_stream_ends_the_session_naming_it_and_keeps_the_episode() {
     let _one = flowrt_tests::exclusive();
-    let dir = tempfile::tempdir().unwrap();
-    let fifo = dir.path().join("spacemouse");
-    mkfifo(&fifo);
-    let out = dir.path().join("demos");
-    let (config, namespace, _) = deployment(dir.path());
-    let child = teleop(dir.path(), &config, fifo.to_str().unwrap(), &out)
-        .spawn()
-        .unwrap();
-    let mut child = KillOnDrop(child);
-    let mut mouse = SpaceMouse(File::options().write(true).open(&fifo).unwrap());
-    let bus = Bus::builder()
-        .namespace(&namespace)
-        .name("teleop_bad")
-        .create()
-        .unwrap();
-    let sub: Subscriber<RobotState> = bus.subscriber(topic::ROBOT_STATE).create().unwrap();
-    state(&sub, Duration::from_secs(240));
+    let mut session = FifoSession::start();
+    let mouse = &mut session.mouse;
     mouse.click_button_2();
     mouse.hold([0, -FULL, 0, 0, 0, 0], Duration::from_millis(800));
     // An event type no kernel sends (types stop at EV_MAX = 0x1f).
     mouse.0.write_all(&record(0x7fff, 0, 1)).unwrap();
-    let status = child.0.wait().unwrap();
-    let err = std::fs::read_to_string(dir.path().join("teleop.err")).unwrap();
+    let status = session.child.0.wait().unwrap();
+    let err = session.log();
     assert!(!status.success());
     assert!(err.contains("malformed input_event"), "{err}");
-    let files = demos(&out);
+    let files = demos(&session.out);
     assert_eq!(files.len(), 1, "the episode is kept: {err}");
     let summary = Recording::open(&files[0]).unwrap().info().unwrap().summary;
     assert!(
