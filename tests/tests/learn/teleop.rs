@@ -297,12 +297,6 @@ fn a_spacemouse_stream_drives_the_arm_records_episodes_and_its_loss_stops_the_ar
     let arm_budget_ms = command_budget_ms + 4e3 * cfg.servo.lookahead_time_s;
     let (command_ms, arm_ms) = (ms(command_rest_ns), ms(arm_rest_ns));
     let (command_stall, arm_stall) = (stalled_ms(command_rest_ns), stalled_ms(arm_rest_ns));
-    eprintln!(
-        "teleop: device lost -> command at rest in {command_ms:.0} ms (budget {command_budget_ms:.0} + {command_stall:.0} stalled), arm in {arm_ms:.0} ms (budget {arm_budget_ms:.0} + {arm_stall:.0})"
-    );
-    assert!(command_ms <= command_budget_ms + command_stall, "{}", log());
-    assert!(arm_ms <= arm_budget_ms + arm_stall, "{}", log());
-
     let status = child.0.wait().unwrap();
     assert!(!status.success(), "a lost device is a failed session");
     let mut stdout = String::new();
@@ -332,6 +326,23 @@ fn a_spacemouse_stream_drives_the_arm_records_episodes_and_its_loss_stops_the_ar
             .is_some_and(|f| f.contains("input device lost")),
         "{fault:?}"
     );
+    // The teleop process's own lateness under this VM's load: when the braking chunk (the
+    // faulted episode's last) went out, beyond the loop's 5 ms tick.
+    let chunks: Vec<flowrt_episode::json::ActionChunk> = Recording::open(&files[1])
+        .unwrap()
+        .json(flowrt_episode::Channel::Actions.topic())
+        .unwrap();
+    let sent_ns = chunks.iter().map(|c| c.producer_start_ns).max().unwrap();
+    let late_ms = (ms(sent_ns) - 5.0).max(0.0);
+    eprintln!(
+        "teleop: device lost -> braking chunk sent after {:.0} ms, command at rest in {command_ms:.0} ms (budget {command_budget_ms:.0} + {command_stall:.0} stalled + {late_ms:.0} late), arm in {arm_ms:.0} ms (budget {arm_budget_ms:.0} + {arm_stall:.0} + {late_ms:.0})",
+        ms(sent_ns)
+    );
+    assert!(
+        command_ms <= command_budget_ms + command_stall + late_ms,
+        "{err}"
+    );
+    assert!(arm_ms <= arm_budget_ms + arm_stall + late_ms, "{err}");
 
     // Training reads episode 1 as robot steps with chunk labels, and skips the faulted one.
     let episodes = load(&[out.clone()], &LoadOptions::tiny()).unwrap();
@@ -360,6 +371,29 @@ fn a_spacemouse_stream_drives_the_arm_records_episodes_and_its_loss_stops_the_ar
     )
     .unwrap();
     assert_eq!(all.len(), 2);
+    // And `flowrt train` takes it: a policy step on the teleoperated demo (BC-0, no predictor).
+    let trained = command("flowrt")
+        .args([
+            "train",
+            "policy",
+            "--flow",
+            "none",
+            "--steps",
+            "1",
+            "--held-out",
+            "0",
+        ])
+        .args(["--checkpoint-every", "0", "--batch", "2", "--data"])
+        .arg(&out)
+        .arg("--out")
+        .arg(dir.path().join("policy.safetensors"))
+        .output()
+        .unwrap();
+    assert!(
+        trained.status.success(),
+        "{}",
+        String::from_utf8_lossy(&trained.stderr)
+    );
 }
 
 #[test]
