@@ -92,12 +92,15 @@ fn clicked_seeds_and_propagated_masks_stay_close_to_the_truth() {
     );
 }
 
-/// Robot demos of this seed measured forward mean 0.935 and lowest frame 0.783 (the last
-/// frames, where the lifting gripper uncovers the box), backward 0.928; before the tracker
-/// looked at the background next to each cell, the gripper's finger was taken into the mask
-/// (0.823 and 0.686).
-const ROBOT_MEAN_IOU: f64 = 0.91;
+/// A robot demo is not the same twice: its expert closes the loop through the real servo, so
+/// load changes its timing and its frames. Three of them (`flowrt demos --seed 1000`, three
+/// episodes) measured forward mean 0.931-0.945, lowest frame 0.783-0.872 (where the lifting
+/// gripper uncovers the box), backward mean 0.874-0.962; the floors sit under the lowest of
+/// each. Before the tracker looked at the background next to each cell, the gripper's finger was
+/// taken into the mask (forward mean 0.81-0.83, lowest frame 0.67-0.69).
+const ROBOT_MEAN_IOU: f64 = 0.90;
 const ROBOT_FRAME_IOU: f64 = 0.75;
+const ROBOT_BACKWARD_IOU: f64 = 0.85;
 
 #[test]
 fn a_robot_demo_keeps_the_box_apart_from_the_gripper_pushing_it() {
@@ -116,7 +119,7 @@ fn a_robot_demo_keeps_the_box_apart_from_the_gripper_pushing_it() {
         e.forward_min_iou
     );
     assert!(
-        e.backward_mean_iou >= ROBOT_MEAN_IOU,
+        e.backward_mean_iou >= ROBOT_BACKWARD_IOU,
         "backward mean {}",
         e.backward_mean_iou
     );
