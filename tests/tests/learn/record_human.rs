@@ -70,27 +70,11 @@ fn a_human_recording_is_a_demo_episode_the_predictor_trains_on() {
             .all(|s| s.chunk.is_none() && s.proprio.is_none())
     );
 
-    let trained = command("flowrt")
-        .args([
-            "train",
-            "predictor",
-            "--steps",
-            "1",
-            "--held-out",
-            "0",
-            "--checkpoint-every",
-            "0",
-        ])
-        .arg("--data")
-        .arg(&out)
-        .arg("--out")
-        .arg(dir.path().join("predictor.safetensors"))
-        .output()
-        .unwrap();
-    assert!(
-        trained.status.success(),
-        "{}",
-        String::from_utf8_lossy(&trained.stderr)
+    crate::train_one_step(
+        "predictor",
+        &[],
+        &out,
+        &dir.path().join("predictor.safetensors"),
     );
 }
 

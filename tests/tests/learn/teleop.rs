@@ -372,27 +372,11 @@ fn a_spacemouse_stream_drives_the_arm_records_episodes_and_its_loss_stops_the_ar
     .unwrap();
     assert_eq!(all.len(), 2);
     // And `flowrt train` takes it: a policy step on the teleoperated demo (BC-0, no predictor).
-    let trained = command("flowrt")
-        .args([
-            "train",
-            "policy",
-            "--flow",
-            "none",
-            "--steps",
-            "1",
-            "--held-out",
-            "0",
-        ])
-        .args(["--checkpoint-every", "0", "--batch", "2", "--data"])
-        .arg(&out)
-        .arg("--out")
-        .arg(dir.path().join("policy.safetensors"))
-        .output()
-        .unwrap();
-    assert!(
-        trained.status.success(),
-        "{}",
-        String::from_utf8_lossy(&trained.stderr)
+    crate::train_one_step(
+        "policy",
+        &["--flow", "none", "--batch", "2"],
+        &out,
+        &dir.path().join("policy.safetensors"),
     );
 }
 
