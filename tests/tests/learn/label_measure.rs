@@ -93,13 +93,15 @@ fn clicked_seeds_and_propagated_masks_stay_close_to_the_truth() {
 }
 
 /// A robot demo is not the same twice: its expert closes the loop through the real servo, so
-/// load changes its timing and its frames. Three of them (`flowrt demos --seed 1000`, three
-/// episodes) measured forward mean 0.931-0.945, lowest frame 0.783-0.872 (where the lifting
-/// gripper uncovers the box), backward mean 0.874-0.962; the floors sit under the lowest of
-/// each. Before the tracker looked at the background next to each cell, the gripper's finger was
-/// taken into the mask (forward mean 0.81-0.83, lowest frame 0.67-0.69).
+/// load changes its timing and its frames. Four of them (three of `flowrt demos --seed 1000`,
+/// one of this test under the full suite) measured forward mean 0.931-0.945, backward mean
+/// 0.874-0.962, and a tenth of the frames below 0.921-0.931; the floors sit under the lowest of
+/// each. The single worst frame is no floor: it is one of the last, where the lifting gripper
+/// uncovers the box, and varied from 0.742 to 0.872. Before the tracker looked at the
+/// background next to each cell, the gripper's finger was taken into the mask from the first
+/// push on (forward mean 0.81-0.83, every frame after it 0.67-0.82).
 const ROBOT_MEAN_IOU: f64 = 0.90;
-const ROBOT_FRAME_IOU: f64 = 0.75;
+const ROBOT_P10_IOU: f64 = 0.88;
 const ROBOT_BACKWARD_IOU: f64 = 0.85;
 
 #[test]
@@ -113,11 +115,10 @@ fn a_robot_demo_keeps_the_box_apart_from_the_gripper_pushing_it() {
         "forward mean {}",
         e.forward_mean_iou
     );
-    assert!(
-        e.forward_min_iou >= ROBOT_FRAME_IOU,
-        "forward min {}",
-        e.forward_min_iou
-    );
+    let mut sorted = e.forward_iou.clone();
+    sorted.sort_by(f64::total_cmp);
+    let p10 = sorted[sorted.len() / 10];
+    assert!(p10 >= ROBOT_P10_IOU, "a tenth of the frames below {p10}");
     assert!(
         e.backward_mean_iou >= ROBOT_BACKWARD_IOU,
         "backward mean {}",
