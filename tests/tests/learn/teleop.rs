@@ -88,9 +88,9 @@ fn state(sub: &Subscriber<RobotState>, limit: Duration) -> RobotState {
     }
 }
 
-/// One robot state as the stop is judged: its time, the arm's speed (m/s, `tcp_speed`) and
-/// the servo's commanded position.
-type Sample = (u64, f64, [f64; 3]);
+/// One robot state as the stop is judged: its time, the arm's speed (m/s, `tcp_speed`), the
+/// servo's commanded position, and the chunk and action it executed (u32::MAX: holding).
+type Sample = (u64, f64, [f64; 3], (u64, u32));
 
 /// The robot states of the next `d`.
 fn speeds(sub: &Subscriber<RobotState>, d: Duration) -> Vec<Sample> {
@@ -101,7 +101,8 @@ fn speeds(sub: &Subscriber<RobotState>, d: Duration) -> Vec<Sample> {
             let v = &s.tcp_speed;
             let speed = (v[0] * v[0] + v[1] * v[1] + v[2] * v[2]).sqrt();
             let t = &s.target_pose;
-            out.push((s.host_ns, speed, [t[0], t[1], t[2]]));
+            let executing = (s.chunk_id, s.action_index);
+            out.push((s.host_ns, speed, [t[0], t[1], t[2]], executing));
         }
         std::thread::sleep(Duration::from_millis(2));
     }
@@ -285,16 +286,6 @@ fn a_spacemouse_stream_drives_the_arm_records_episodes_and_its_loss_stops_the_ar
             .sum::<f64>()
             + 0.0
     };
-    // flowrt's part: the braking chunk goes out at the next loop tick; the servo finishes the
-    // action in progress (up to one action period: a chunk takes over when its predecessor's
-    // h_e actions are done), the braking chunk's waypoint is due up to one period after that,
-    // and it brakes at half the servo's acceleration limit.
-    let brake_ms = 1e3 * cfg.teleop.max_lin_m_s / (0.5 * cfg.servo.max_lin_acc_m_s2);
-    let command_budget_ms = 2.0 * cfg.cadence.action_dt_ms + brake_ms + 10.0;
-    // The controller's part on top: the arm follows the command through two lags of the
-    // lookahead time each (flowrt-ursim's servoj model; it still sped up for 120 ms after the
-    // loss), taken as four time constants to settle below 1 mm/s.
-    let arm_budget_ms = command_budget_ms + 4e3 * cfg.servo.lookahead_time_s;
     let (command_ms, arm_ms) = (ms(command_rest_ns), ms(arm_rest_ns));
     let (command_stall, arm_stall) = (stalled_ms(command_rest_ns), stalled_ms(arm_rest_ns));
     let status = child.0.wait().unwrap();
@@ -332,10 +323,34 @@ fn a_spacemouse_stream_drives_the_arm_records_episodes_and_its_loss_stops_the_ar
         .unwrap()
         .json(flowrt_episode::Channel::Actions.topic())
         .unwrap();
-    let sent_ns = chunks.iter().map(|c| c.producer_start_ns).max().unwrap();
+    let braking = chunks.iter().max_by_key(|c| c.chunk_id).unwrap();
+    let sent_ns = braking.producer_start_ns;
     let late_ms = (ms(sent_ns) - 5.0).max(0.0);
+    // The braking chunk's first waypoint the servo executed, and when it was due.
+    let first = after
+        .iter()
+        .find(|s| s.3.0 == braking.chunk_id && s.3.1 != u32::MAX)
+        .map(|s| s.3.1)
+        .expect("the servo executed the braking chunk");
+    let due_ns = braking.t_obs_ns + (u64::from(first) + 1) * braking.dt_ns;
+    // flowrt's part: the braking chunk goes out at the next loop tick and its first waypoint is
+    // due one action period after its observation; from there the servo's jerk-limited
+    // trajectory settles within two more periods and the braking at half its acceleration
+    // limit (measured: at rest 100-220 ms after that due time, which the schedule alone does
+    // not explain; see the closing note).
+    let due_ms = ms(due_ns);
+    assert!(
+        due_ms <= cfg.cadence.action_dt_ms + 10.0 + late_ms,
+        "the braking waypoint was due {due_ms} ms after the loss"
+    );
+    let brake_ms = 1e3 * cfg.teleop.max_lin_m_s / (0.5 * cfg.servo.max_lin_acc_m_s2);
+    let command_budget_ms = due_ms + 2.0 * cfg.cadence.action_dt_ms + brake_ms;
+    // The controller's part on top: the arm follows the command through two lags of the
+    // lookahead time each (flowrt-ursim's servoj model; it still sped up for 120 ms after the
+    // loss), taken as four time constants to settle below 1 mm/s.
+    let arm_budget_ms = command_budget_ms + 4e3 * cfg.servo.lookahead_time_s;
     eprintln!(
-        "teleop: device lost -> braking chunk sent after {:.0} ms, command at rest in {command_ms:.0} ms (budget {command_budget_ms:.0} + {command_stall:.0} stalled + {late_ms:.0} late), arm in {arm_ms:.0} ms (budget {arm_budget_ms:.0} + {arm_stall:.0} + {late_ms:.0})",
+        "teleop: device lost -> braking chunk sent after {:.0} ms, its waypoint due at {due_ms:.0} ms, command at rest in {command_ms:.0} ms (budget {command_budget_ms:.0} + {command_stall:.0} stalled + {late_ms:.0} late), arm in {arm_ms:.0} ms (budget {arm_budget_ms:.0} + {arm_stall:.0} + {late_ms:.0})",
         ms(sent_ns)
     );
     assert!(
