@@ -216,11 +216,7 @@ impl Trees {
                 if self.tree[q] != t {
                     continue;
                 }
-                let residual = if t == SOURCE {
-                    g.cap[q * DIRS + (d + 2) % DIRS]
-                } else {
-                    g.cap[p * DIRS + d]
-                };
+                let residual = tree_residual(g, t, p, q, d);
                 if residual <= 0.0 {
                     continue;
                 }
@@ -242,11 +238,7 @@ impl Trees {
                 if self.tree[q] != t {
                     continue;
                 }
-                let residual = if t == SOURCE {
-                    g.cap[q * DIRS + (d + 2) % DIRS]
-                } else {
-                    g.cap[p * DIRS + d]
-                };
+                let residual = tree_residual(g, t, p, q, d);
                 if residual > 0.0 {
                     self.active.push_back(q);
                 }
@@ -291,6 +283,17 @@ impl Trees {
             i = g.neighbour(i, self.parent[i] as usize)?;
         }
         Some(total)
+    }
+}
+
+/// The residual capacity of the edge between `p` and its neighbour `q` (in direction `d`) that
+/// a tree `t` would use to hang `p` under `q`: into `p` for the source tree, out of it for the
+/// sink tree.
+fn tree_residual(g: &GridCut, t: u8, p: usize, q: usize, d: usize) -> f32 {
+    if t == SOURCE {
+        g.cap[q * DIRS + (d + 2) % DIRS]
+    } else {
+        g.cap[p * DIRS + d]
     }
 }
 
