@@ -62,25 +62,48 @@ pub fn robot_motion(samples: &[Sample], trim_m: f64, trim_rad: f64) -> Option<(u
 /// like the last after: the motion lies between them.
 fn motion_span<T>(items: &[T], moved: impl Fn(&T, &T) -> bool) -> Option<(usize, usize)> {
     let (first, last) = (items.first()?, items.last()?);
-    let start = items.iter().position(|s| moved(s, first))?;
-    let end = items.iter().rposition(|s| moved(s, last))?;
-    Some((start - 1, end + 1))
+    span(items, |s| moved(s, first), |s| moved(s, last))
 }
 
+/// [`motion_span`] given, per item, whether it differs from the first and from the last.
+fn span<T>(
+    items: &[T],
+    from_first: impl Fn(&T) -> bool,
+    from_last: impl Fn(&T) -> bool,
+) -> Option<(usize, usize)> {
+    let start = items.iter().position(from_first)?;
+    let end = items.iter().rposition(from_last)?;
+    Some((start.saturating_sub(1), (end + 1).min(items.len() - 1)))
+}
+
+/// Two passes over the agent frames, so a long episode is never held in memory whole: the
+/// first finds its first and last frame, the second compares every frame with them.
 fn frame_motion(rec: &Recording, trim_pixels: f64) -> Result<Option<(u64, u64)>, ReadError> {
-    let frames: Vec<(u64, Vec<u8>)> = rec
-        .messages()?
-        .filter(|m| m.channel.topic == Channel::FramesAgent.topic())
-        .filter_map(|m| {
-            let image = foxglove::messages::RawImage::decode(&m.data[..]).ok()?;
-            Some((m.log_time, image.data.to_vec()))
-        })
-        .collect();
-    Ok(pixel_motion(&frames, trim_pixels))
+    let agent = || -> Result<_, ReadError> {
+        Ok(rec
+            .messages()?
+            .filter(|m| m.channel.topic == Channel::FramesAgent.topic())
+            .filter_map(|m| {
+                let image = foxglove::messages::RawImage::decode(&m.data[..]).ok()?;
+                Some((m.log_time, image.data))
+            }))
+    };
+    let mut frames = agent()?;
+    let Some(first) = frames.next() else {
+        return Ok(None);
+    };
+    let last = frames.last().unwrap_or_else(|| first.clone());
+    Ok(pixel_motion(agent()?, &first.1, &last.1, trim_pixels))
 }
 
-/// [`robot_motion`] for frames: moved means more than `trim_pixels` of the pixels differ.
-pub fn pixel_motion(frames: &[(u64, Vec<u8>)], trim_pixels: f64) -> Option<(u64, u64)> {
+/// [`robot_motion`] for `frames`, whose first and last are `first` and `last`: moved means more
+/// than `trim_pixels` of the pixels differ.
+pub fn pixel_motion<D: AsRef<[u8]>>(
+    frames: impl IntoIterator<Item = (u64, D)>,
+    first: &[u8],
+    last: &[u8],
+    trim_pixels: f64,
+) -> Option<(u64, u64)> {
     let changed = |a: &[u8], b: &[u8]| {
         if a.len() != b.len() || a.is_empty() {
             return true;
@@ -92,8 +115,11 @@ pub fn pixel_motion(frames: &[(u64, Vec<u8>)], trim_pixels: f64) -> Option<(u64,
             .count();
         n as f64 / a.len() as f64 > trim_pixels
     };
-    let (start, end) = motion_span(frames, |a, b| changed(&a.1, &b.1))?;
-    Some((frames[start].0, frames[end].0))
+    let moved: Vec<(u64, bool, bool)> = (frames.into_iter())
+        .map(|(t, d)| (t, changed(d.as_ref(), first), changed(d.as_ref(), last)))
+        .collect();
+    let (start, end) = span(&moved, |m| m.1, |m| m.2)?;
+    Some((moved[start].0, moved[end].0))
 }
 
 #[cfg(test)]
@@ -144,6 +170,7 @@ mod tests {
         let mut flicker = moved.clone();
         flicker[999] = 0;
         frames.push((8, flicker));
-        assert_eq!(pixel_motion(&frames, 0.002), Some((4, 5)));
+        let (first, last) = (frames[0].1.clone(), frames[frames.len() - 1].1.clone());
+        assert_eq!(pixel_motion(frames, &first, &last, 0.002), Some((4, 5)));
     }
 }
