@@ -56,6 +56,9 @@ pub struct RobotState {
     pub chunk_id: u64,
     /// Index of the executed action in its chunk; None while holding.
     pub action_index: Option<u32>,
+    /// How late the servo woke for this tick, ns (recordings before contract 2 have none).
+    #[serde(default)]
+    pub wake_latency_ns: u64,
 }
 
 impl From<&msg::RobotState> for RobotState {
@@ -78,6 +81,7 @@ impl From<&msg::RobotState> for RobotState {
             safety_status_bits: s.safety_status_bits,
             chunk_id: s.chunk_id,
             action_index: (s.action_index != u32::MAX).then_some(s.action_index),
+            wake_latency_ns: s.wake_latency_ns,
         }
     }
 }
@@ -191,6 +195,7 @@ pub fn schemas() -> [(&'static str, String); 4] {
                     ("safety_status_bits", i),
                     ("chunk_id", i),
                     ("action_index", i),
+                    ("wake_latency_ns", i),
                 ],
             ),
         ),

@@ -9,7 +9,7 @@ import ctypes
 import enum
 
 #: Version of the contract these types speak; every message carries it.
-CONTRACT_VERSION = 1
+CONTRACT_VERSION = 2
 
 #: Largest chunk the contract carries.
 MAX_ACTIONS = 32
@@ -134,6 +134,7 @@ class RobotState(_Message):
         ("gripper_target_m", f64),
         ("speed_scaling", f64),
         ("chunk_id", u64),
+        ("wake_latency_ns", u64),
     ]
 
 

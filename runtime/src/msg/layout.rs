@@ -145,7 +145,8 @@ pub fn types() -> Vec<TypeLayout> {
                 gripper_width_m,
                 gripper_target_m,
                 speed_scaling,
-                chunk_id
+                chunk_id,
+                wake_latency_ns
             ]
         ),
         layout!(

@@ -42,7 +42,7 @@ pub use world::{MAX_WORLD_OBJECTS, WorldObject, WorldState};
 ///
 /// Every message carries it, and readers reject messages of another version instead of
 /// misreading their bytes.
-pub const CONTRACT_VERSION: u32 = 1;
+pub const CONTRACT_VERSION: u32 = 2;
 
 /// A message field held a value outside its enumeration.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, thiserror::Error)]

@@ -47,8 +47,12 @@ pub struct RobotState {
     pub speed_scaling: f64,
     /// The chunk being executed (0 when none).
     pub chunk_id: u64,
+    /// How late the servo thread woke for this tick, after the deadline it slept until, ns:
+    /// the wake-up latency of every tick, plottable beside the motion (the status line's p99
+    /// is the same measurement).
+    pub wake_latency_ns: u64,
 }
-const _: () = assert!(size_of::<RobotState>() == 24 + 24 + 5 * 48 + 32);
+const _: () = assert!(size_of::<RobotState>() == 24 + 24 + 5 * 48 + 40);
 const _: () = assert!(align_of::<RobotState>() == 8);
 
 impl Default for RobotState {
@@ -73,6 +77,7 @@ impl Default for RobotState {
             // Full speed until a controller says otherwise: the scheduler's timeline runs on it.
             speed_scaling: 1.0,
             chunk_id: 0,
+            wake_latency_ns: 0,
         }
     }
 }

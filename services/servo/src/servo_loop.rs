@@ -10,7 +10,7 @@ use std::time::{Duration, Instant};
 
 use flowrt_runtime::alloc::thread_allocations;
 use flowrt_runtime::motion::TcpPose;
-use flowrt_runtime::msg::{EventKind, Reason, ServoEvent};
+use flowrt_runtime::msg::{EventKind, Reason, RobotState, ServoEvent};
 use flowrt_runtime::robot_program::ServoMode;
 use flowrt_runtime::rtde::dashboard::Dashboard;
 use flowrt_runtime::rtde::{Backoff, Client};
@@ -213,7 +213,13 @@ pub(super) fn run(
         if link.up() || out.command.mode == ServoMode::Stop {
             let _ = client.send(&out.command);
         }
-        ports.outbox.push(Outbound::State(out.state));
+        // The deadline slept until, not the last one the overrun skipped: the wake-up latency
+        // then says how late the thread really ran.
+        let deadline_ns = t.deadline_ns - t.missed * period_ns;
+        ports.outbox.push(Outbound::State(RobotState {
+            wake_latency_ns: t.woke_ns.saturating_sub(deadline_ns),
+            ..out.state
+        }));
         if let Some(request) = out.infer_request {
             ports.outbox.push(Outbound::Request(request));
         }
@@ -230,9 +236,7 @@ pub(super) fn run(
             thread_allocations() - allocations_before
         };
         recorder.push(Record::Tick(TickTiming {
-            // The deadline slept until, not the last one the overrun skipped: the wake-up
-            // latency then says how late the thread really ran.
-            deadline_ns: t.deadline_ns - t.missed * period_ns,
+            deadline_ns,
             woke_ns: t.woke_ns,
             done_ns: now_ns(),
             missed: t.missed,
