@@ -7,11 +7,11 @@
 
 use std::borrow::Cow;
 
+use super::proto::{self, bytes, fixed32};
+
 /// The schema record of `foxglove.RawImage`: (name, encoding, descriptor bytes).
 pub fn schema() -> (String, String, Cow<'static, [u8]>) {
-    use foxglove::Encode;
-    let s = foxglove::messages::RawImage::get_schema().expect("foxglove.RawImage has a schema");
-    (s.name, s.encoding, s.data)
+    proto::schema_of::<foxglove::messages::RawImage>()
 }
 
 /// One image to encode.
@@ -33,45 +33,12 @@ pub struct RawImage<'a> {
     pub data: &'a [u8],
 }
 
-fn varint(out: &mut Vec<u8>, mut v: u64) {
-    while v >= 0x80 {
-        out.push((v as u8) | 0x80);
-        v >>= 7;
-    }
-    out.push(v as u8);
-}
-
-fn tag(out: &mut Vec<u8>, field: u32, wire: u8) {
-    varint(out, u64::from(field) << 3 | u64::from(wire));
-}
-
-fn fixed32(out: &mut Vec<u8>, field: u32, v: u32) {
-    tag(out, field, 5);
-    out.extend_from_slice(&v.to_le_bytes());
-}
-
-fn bytes(out: &mut Vec<u8>, field: u32, b: &[u8]) {
-    tag(out, field, 2);
-    varint(out, b.len() as u64);
-    out.extend_from_slice(b);
-}
-
 impl RawImage<'_> {
     /// Replaces `out` with the protobuf encoding (the buffer keeps its capacity across frames).
     pub fn encode_into(&self, out: &mut Vec<u8>) {
         out.clear();
         out.reserve(self.data.len() + 64);
-        // timestamp: google.protobuf.Timestamp-like {uint32 sec = 1; uint32 nsec = 2}
-        let (sec, nsec) = (
-            self.stamp_unix_ns / 1_000_000_000,
-            self.stamp_unix_ns % 1_000_000_000,
-        );
-        let mut ts = Vec::with_capacity(12);
-        tag(&mut ts, 1, 0);
-        varint(&mut ts, sec);
-        tag(&mut ts, 2, 0);
-        varint(&mut ts, nsec);
-        bytes(out, 1, &ts);
+        proto::timestamp(out, 1, self.stamp_unix_ns);
         fixed32(out, 2, self.width);
         fixed32(out, 3, self.height);
         bytes(out, 4, self.encoding.as_bytes());

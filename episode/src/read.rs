@@ -4,6 +4,7 @@
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
+use super::decode::{DecodeError, FrameDecoder};
 use super::recover::{RecoveryStats, Salvage, salvage};
 use super::write::SUMMARY_METADATA;
 
@@ -26,6 +27,14 @@ pub enum ReadError {
         /// The file.
         path: PathBuf,
     },
+    /// An image message that does not decode (a damaged JPEG or H.264 stream).
+    #[error("{path}: {source}")]
+    Frame {
+        /// The file.
+        path: PathBuf,
+        /// The decoder's error.
+        source: DecodeError,
+    },
     /// Not an MCAP file, or damaged before its first chunk.
     #[error("{path} is not a readable MCAP recording: {source}")]
     Mcap {
@@ -40,6 +49,14 @@ pub enum ReadError {
 pub struct Recording {
     path: PathBuf,
     map: memmap2::Mmap,
+}
+
+/// One image of [`Recording::frames`]: its message and the image as rgb8 (or mono8).
+pub struct DecodedFrame<'a> {
+    /// The message (topic, times, the bytes as recorded).
+    pub message: mcap::Message<'a>,
+    /// The image, decoded whatever the channel's encoding.
+    pub image: foxglove::messages::RawImage,
 }
 
 /// What `flowrt episode info` prints.
@@ -115,6 +132,19 @@ impl Recording {
             path: path.to_owned(),
             map,
         })
+    }
+
+    /// The file.
+    pub fn path(&self) -> &Path {
+        &self.path
+    }
+
+    /// A decoding error of this file's frames as a [`ReadError`].
+    pub fn frame_err(&self, source: DecodeError) -> ReadError {
+        ReadError::Frame {
+            path: self.path.clone(),
+            source,
+        }
     }
 
     fn mcap_err(&self, source: mcap::McapError) -> ReadError {
@@ -249,6 +279,24 @@ impl Recording {
         }
         finish(writer, summary(n)).map_err(|e| self.mcap_err(e))?;
         Ok(n)
+    }
+
+    /// The images of `topic` in file order, decoded whichever encoding the channel has
+    /// (RawImage, JPEG CompressedImage, H.264 CompressedVideo; H.264 frames before the first
+    /// keyframe are skipped). An undecodable message is an error item; iteration goes on.
+    pub fn frames<'a>(
+        &'a self,
+        topic: &'a str,
+    ) -> Result<impl Iterator<Item = Result<DecodedFrame<'a>, DecodeError>> + 'a, ReadError> {
+        let mut decoder = FrameDecoder::new();
+        Ok(self
+            .messages()?
+            .filter(move |m| m.channel.topic == topic)
+            .filter_map(move |message| match decoder.decode(&message) {
+                Ok(Some(image)) => Some(Ok(DecodedFrame { message, image })),
+                Ok(None) => None,
+                Err(e) => Some(Err(e)),
+            }))
     }
 
     /// The JSON messages of `topic`, decoded as `T` (undecodable ones are skipped).

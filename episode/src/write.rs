@@ -12,8 +12,8 @@ use std::path::{Path, PathBuf};
 use mcap::records::MessageHeader;
 use serde::Serialize;
 
-use super::image::{self, RawImage};
-use super::json;
+use super::encode::{ChannelSpec, Message, Settings, channels};
+use super::image::RawImage;
 
 /// The metadata record holding the episode summary.
 pub const SUMMARY_METADATA: &str = "flowrt.episode";
@@ -42,23 +42,36 @@ pub enum RecordError {
         /// mcap's error.
         source: mcap::McapError,
     },
+    /// A message for a channel the file was not created with (a bug in the caller).
+    #[error("cannot write {topic} into {path}: the file was created without that channel")]
+    Undeclared {
+        /// The episode file.
+        path: PathBuf,
+        /// The channel's topic.
+        topic: &'static str,
+    },
 }
 
 /// The channels of an episode.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash)]
 pub enum Channel {
-    /// `/frames/agent` (foxglove.RawImage, rgb8).
+    /// `/frames/agent` (foxglove.RawImage rgb8, or foxglove.CompressedImage / CompressedVideo
+    /// by `recorder.agent`).
     FramesAgent,
-    /// `/frames/hand` (foxglove.RawImage, rgb8).
+    /// `/frames/hand` (as `/frames/agent`, by `recorder.hand`).
     FramesHand,
     /// `/world/masks` (foxglove.RawImage, mono8 labels).
     WorldMasks,
     /// `/flow` (foxglove.RawImage, mono8, the h_f masks stacked vertically).
     Flow,
+    /// `/flow/annotations` (foxglove.ImageAnnotations: the masks' outlines over the agent view).
+    FlowAnnotations,
     /// `/actions` (JSON flowrt.ActionChunk).
     Actions,
     /// `/robot/state` (JSON flowrt.RobotState).
     RobotState,
+    /// `/tf` (foxglove.FrameTransform: `base` to `tcp` and to `tcp_target`, at `recorder.tf_hz`).
+    Tf,
     /// `/servo/events` (JSON flowrt.ServoEvent).
     ServoEvents,
     /// `/infer/request` (JSON flowrt.InferRequest).
@@ -67,13 +80,15 @@ pub enum Channel {
 
 impl Channel {
     /// Every channel.
-    pub const ALL: [Channel; 8] = [
+    pub const ALL: [Channel; 10] = [
         Channel::FramesAgent,
         Channel::FramesHand,
         Channel::WorldMasks,
         Channel::Flow,
+        Channel::FlowAnnotations,
         Channel::Actions,
         Channel::RobotState,
+        Channel::Tf,
         Channel::ServoEvents,
         Channel::InferRequest,
     ];
@@ -85,15 +100,22 @@ impl Channel {
             Channel::FramesHand => "/frames/hand",
             Channel::WorldMasks => "/world/masks",
             Channel::Flow => "/flow",
+            Channel::FlowAnnotations => "/flow/annotations",
             Channel::Actions => "/actions",
             Channel::RobotState => "/robot/state",
+            Channel::Tf => "/tf",
             Channel::ServoEvents => "/servo/events",
             Channel::InferRequest => "/infer/request",
         }
     }
 
+    /// The channel of `topic`.
+    pub fn of_topic(topic: &str) -> Option<Channel> {
+        Channel::ALL.into_iter().find(|c| c.topic() == topic)
+    }
+
     /// The JSON schema name, for JSON channels.
-    const fn json_schema(self) -> Option<&'static str> {
+    pub(crate) const fn json_schema(self) -> Option<&'static str> {
         match self {
             Channel::Actions => Some("flowrt.ActionChunk"),
             Channel::RobotState => Some("flowrt.RobotState"),
@@ -140,11 +162,27 @@ pub struct EpisodeWriter {
 }
 
 impl EpisodeWriter {
-    /// Creates `path` with every channel declared.
+    /// Creates `path` with every channel declared as [`Settings::default`] records them (raw
+    /// cameras): what tools that write frames themselves use.
     pub fn create(
         path: &Path,
         compression: rt_config::Compression,
         chunk_kib: u32,
+    ) -> Result<Self, RecordError> {
+        Self::create_with(
+            path,
+            compression,
+            chunk_kib,
+            &channels(&Settings::default()),
+        )
+    }
+
+    /// Creates `path` with `channels` declared (from [`channels`]).
+    pub fn create_with(
+        path: &Path,
+        compression: rt_config::Compression,
+        chunk_kib: u32,
+        channels: &[(Channel, ChannelSpec)],
     ) -> Result<Self, RecordError> {
         let create = |source| RecordError::Create {
             path: path.to_owned(),
@@ -168,29 +206,23 @@ impl EpisodeWriter {
             .library(concat!("flowrt ", env!("CARGO_PKG_VERSION")))
             .create(BufWriter::new(file))
             .map_err(write_err)?;
-        let (img_name, img_encoding, img_data) = image::schema();
-        let image_schema = writer
-            .add_schema(&img_name, &img_encoding, &img_data)
-            .map_err(write_err)?;
-        let mut json_ids = BTreeMap::new();
-        for (name, text) in json::schemas() {
-            json_ids.insert(
-                name,
-                writer
-                    .add_schema(name, "jsonschema", text.as_bytes())
-                    .map_err(write_err)?,
-            );
-        }
+        let mut schema_ids: BTreeMap<&str, u16> = BTreeMap::new();
         let mut ids = BTreeMap::new();
-        for channel in Channel::ALL {
-            let (schema, encoding) = match channel.json_schema() {
-                Some(name) => (json_ids[name], "json"),
-                None => (image_schema, "protobuf"),
+        for (channel, spec) in channels {
+            let schema = match schema_ids.get(spec.schema_name.as_str()) {
+                Some(id) => *id,
+                None => {
+                    let id = writer
+                        .add_schema(&spec.schema_name, &spec.schema_encoding, &spec.schema_data)
+                        .map_err(write_err)?;
+                    schema_ids.insert(&spec.schema_name, id);
+                    id
+                }
             };
             let id = writer
-                .add_channel(schema, channel.topic(), encoding, &BTreeMap::new())
+                .add_channel(schema, spec.topic, spec.message_encoding, &BTreeMap::new())
                 .map_err(write_err)?;
-            ids.insert(channel, id);
+            ids.insert(*channel, id);
         }
         Ok(Self {
             writer,
@@ -219,22 +251,53 @@ impl EpisodeWriter {
         log_ns: u64,
         publish_ns: u64,
     ) -> Result<(), RecordError> {
+        let (log, publish) = (self.clock.unix_ns(log_ns), self.clock.unix_ns(publish_ns));
+        let buf = std::mem::take(&mut self.buf);
+        let written = self.write_bytes(channel, &buf, log, publish);
+        self.buf = buf;
+        written
+    }
+
+    fn write_bytes(
+        &mut self,
+        channel: Channel,
+        data: &[u8],
+        log_unix_ns: u64,
+        publish_unix_ns: u64,
+    ) -> Result<(), RecordError> {
+        let write_err = |source| RecordError::Write {
+            path: self.path.clone(),
+            dir: dir_of(&self.path),
+            source,
+        };
+        let Some(&channel_id) = self.ids.get(&channel) else {
+            return Err(RecordError::Undeclared {
+                path: self.path.clone(),
+                topic: channel.topic(),
+            });
+        };
         self.sequence = self.sequence.wrapping_add(1);
         let header = MessageHeader {
-            channel_id: self.ids[&channel],
+            channel_id,
             sequence: self.sequence,
-            log_time: self.clock.unix_ns(log_ns),
-            publish_time: self.clock.unix_ns(publish_ns),
+            log_time: log_unix_ns,
+            publish_time: publish_unix_ns,
         };
         self.writer
-            .write_to_known_channel(&header, &self.buf)
-            .map_err(|source| RecordError::Write {
-                path: self.path.clone(),
-                dir: dir_of(&self.path),
-                source,
-            })?;
+            .write_to_known_channel(&header, data)
+            .map_err(write_err)?;
         *self.counts.entry(channel).or_default() += 1;
         Ok(())
+    }
+
+    /// Writes one message of an [`Encoder`](super::encode::Encoder) (its times already Unix ns).
+    pub fn write_message(&mut self, message: &Message<'_>) -> Result<(), RecordError> {
+        self.write_bytes(
+            message.channel,
+            message.data,
+            message.log_unix_ns,
+            message.publish_unix_ns,
+        )
     }
 
     /// Closes the open chunk and writes everything out to the OS, so that a process killed after

@@ -32,6 +32,7 @@ use super::executed::{RecordedChunk, executed, label};
 use super::human_masks::ExternalMasks;
 pub use super::mask::task_mask;
 use super::meta::{Embodiment, EpisodeMeta, Labels, task_labels};
+use flowrt_episode::decode::FrameDecoder;
 use flowrt_episode::{Channel, ReadError, Recording, json};
 use flowrt_infer::preprocess::Preprocessor;
 use flowrt_infer::proprio::{PROPRIO_DIM, ProprioHistory, tcp_pose};
@@ -180,11 +181,26 @@ struct Raw {
 
 fn read_raw(rec: &Recording) -> Result<Raw, ReadError> {
     let mut raw = Raw::default();
+    // Compressed cameras (JPEG, H.264) are decoded here into RawImage bytes, as a raw recording
+    // holds them; an H.264 frame before the first keyframe is left out.
+    let mut frames = FrameDecoder::new();
     for m in rec.messages()? {
         let t = m.publish_time;
         match m.channel.topic.as_str() {
-            topic if topic == Channel::FramesAgent.topic() => raw.agent.push((t, m.data.into())),
-            topic if topic == Channel::FramesHand.topic() => raw.hand.push((t, m.data.into())),
+            topic
+                if topic == Channel::FramesAgent.topic()
+                    || topic == Channel::FramesHand.topic() =>
+            {
+                let Some(image) = frames.raw_bytes(&m).map_err(|e| rec.frame_err(e))? else {
+                    continue;
+                };
+                let views = if topic == Channel::FramesAgent.topic() {
+                    &mut raw.agent
+                } else {
+                    &mut raw.hand
+                };
+                views.push((t, image.into_owned()));
+            }
             topic if topic == Channel::WorldMasks.topic() => {
                 raw.labels.insert(t, m.data.into());
             }

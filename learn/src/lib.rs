@@ -19,6 +19,7 @@ pub mod meta;
 pub mod record;
 pub mod teleop;
 pub mod train;
+pub mod video;
 
 pub use dataset::{DatasetError, Episode, LoadOptions, Step, load};
 pub use meta::{Embodiment, EpisodeMeta, Labels, instruction, task_labels};

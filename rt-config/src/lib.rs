@@ -38,7 +38,7 @@ pub use models::{
 };
 pub use reader::{Choice, Reader, Section};
 pub use robot::{ActionFrame, Gripper, Model, Robot, RobotKind, Rotation};
-pub use rt::{Bus, Compression, Episodes, Recorder, Rt, RtService};
+pub use rt::{Bus, CameraEncoding, Compression, Episodes, Recorder, Rt, RtService};
 pub use servo::{Clock, Limits, Servo};
 pub use teleop::Teleop;
 pub use ursim::Ursim;

@@ -108,6 +108,41 @@ pub struct Recorder {
     pub episode_s: f64,
     /// Who decides where episodes start and end.
     pub episodes: Episodes,
+    /// How `/frames/agent` is recorded.
+    pub agent: CameraEncoding,
+    /// How `/frames/hand` is recorded.
+    pub hand: CameraEncoding,
+    /// JPEG quality of `jpeg` cameras, 1..=100.
+    pub jpeg_quality: u8,
+    /// Target bit rate of each `h264` camera, kbit/s.
+    pub h264_kbps: u32,
+    /// A keyframe (IDR with SPS/PPS) at least this often in an `h264` camera, s: how far back a
+    /// seek in Foxglove (or a reader starting mid-file) decodes from.
+    pub h264_keyframe_s: f64,
+    /// Rate of the `/tf` FrameTransforms (TCP measured and commanded) decimated from the 500 Hz
+    /// robot state, Hz (0: no `/tf`).
+    pub tf_hz: f64,
+}
+
+/// How a camera's frames are recorded.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "lowercase")]
+pub enum CameraEncoding {
+    /// `foxglove.RawImage` rgb8: lossless, what training data wants (55 MB/s for two 640x480
+    /// views at 30 Hz).
+    Raw,
+    /// `foxglove.CompressedImage` JPEG, every frame on its own.
+    Jpeg,
+    /// `foxglove.CompressedVideo` H.264 (Annex B, one frame per message, keyframes carry
+    /// SPS/PPS): the smallest.
+    H264,
+}
+impl crate::Choice for CameraEncoding {
+    const CHOICES: &'static [(&'static str, Self)] = &[
+        ("raw", CameraEncoding::Raw),
+        ("jpeg", CameraEncoding::Jpeg),
+        ("h264", CameraEncoding::H264),
+    ];
 }
 
 /// Who decides where the recorder's episodes start and end.
@@ -157,6 +192,12 @@ impl Section for Recorder {
             flush_ms: r.float("flush_ms", 500.0, 10.0..=60_000.0),
             episode_s: r.float("episode_s", 0.0, 0.0..=86_400.0),
             episodes: r.choice("episodes", Episodes::Timed),
+            agent: r.choice("agent", CameraEncoding::Raw),
+            hand: r.choice("hand", CameraEncoding::Raw),
+            jpeg_quality: r.uint("jpeg_quality", 90, 1..=100) as u8,
+            h264_kbps: r.uint("h264_kbps", 4000, 10..=1_000_000) as u32,
+            h264_keyframe_s: r.float("h264_keyframe_s", 1.0, 0.01..=600.0),
+            tf_hz: r.float("tf_hz", 50.0, 0.0..=500.0),
         }
     }
 }
@@ -203,5 +244,58 @@ mod tests {
         .unwrap_err();
         let keys: Vec<&str> = e.problems.iter().map(|p| p.key.as_str()).collect();
         assert_eq!(keys, ["recorder.frame_every", "recorder.compression"]);
+    }
+
+    #[test]
+    fn cameras_record_raw_unless_told_and_encodings_are_checked() {
+        use crate::rt::CameraEncoding;
+        let cfg = Config::default();
+        assert_eq!(
+            (cfg.recorder.agent, cfg.recorder.hand, cfg.recorder.tf_hz),
+            (CameraEncoding::Raw, CameraEncoding::Raw, 50.0)
+        );
+        let cfg = Config::from_toml_str(
+            "[recorder]\nagent = \"h264\"\nhand = \"jpeg\"\njpeg_quality = 75\n",
+            "t.toml",
+        )
+        .unwrap();
+        assert_eq!(
+            (
+                cfg.recorder.agent,
+                cfg.recorder.hand,
+                cfg.recorder.jpeg_quality
+            ),
+            (CameraEncoding::H264, CameraEncoding::Jpeg, 75)
+        );
+        let e = Config::from_toml_str(
+            "[recorder]\nagent = \"png\"\njpeg_quality = 0\ntf_hz = 501\n",
+            "t.toml",
+        )
+        .unwrap_err();
+        let keys: Vec<&str> = e.problems.iter().map(|p| p.key.as_str()).collect();
+        assert_eq!(
+            keys,
+            ["recorder.agent", "recorder.jpeg_quality", "recorder.tf_hz"]
+        );
+    }
+
+    #[test]
+    fn an_h264_camera_needs_an_even_size() {
+        let e = Config::from_toml_str(
+            "[cameras.hand]\nwidth = 321\n[recorder]\nhand = \"h264\"\n",
+            "t.toml",
+        )
+        .unwrap_err();
+        let text = e.to_string();
+        assert!(
+            text.contains("cameras.hand.width") && text.contains("h264"),
+            "{text}"
+        );
+        // The same size recorded raw or as JPEG is fine.
+        Config::from_toml_str(
+            "[cameras.hand]\nwidth = 321\n[recorder]\nhand = \"jpeg\"\n",
+            "t.toml",
+        )
+        .unwrap();
     }
 }

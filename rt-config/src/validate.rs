@@ -193,6 +193,28 @@ pub fn check(cfg: &Config, problems: &mut Vec<Problem>) {
         );
         push(problems, "cameras.hand.fps", hand_fps, msg);
     }
+    check_h264_sizes(cfg, problems);
+}
+
+/// H.264 (yuv420) holds only even frame sizes: a camera recorded as `h264` must have one.
+fn check_h264_sizes(cfg: &Config, problems: &mut Vec<Problem>) {
+    let r = &cfg.recorder;
+    for (name, cam, encoding) in [
+        ("agent", &cfg.cameras.agent, r.agent),
+        ("hand", &cfg.cameras.hand, r.hand),
+    ] {
+        if encoding != crate::CameraEncoding::H264 {
+            continue;
+        }
+        for (side, px) in [("width", cam.width), ("height", cam.height)] {
+            if px % 2 != 0 {
+                let msg = format!(
+                    "must be even when recorder.{name} = \"h264\" (yuv420 video); record it as \"jpeg\" or \"raw\", or use an even size"
+                );
+                push(problems, &format!("cameras.{name}.{side}"), px, msg);
+            }
+        }
+    }
 }
 
 /// What is valid but risky on the robot it names, one sentence each with the fix; `flowrt config

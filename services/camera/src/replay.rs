@@ -1,7 +1,8 @@
 //! The replay backend: a recorded episode's frames at their original timing.
 //!
 //! `[cameras.<name>] device` names either an MCAP episode of flowrt-recorder (a `.mcap` file:
-//! the camera's `/frames/<name>` channel of `foxglove.RawImage` rgb8 frames, timed by their
+//! the camera's `/frames/<name>` channel of `foxglove.RawImage` rgb8 frames, or JPEG / H.264
+//! frames as `[recorder]` may record them, decoded to rgb8; timed by their
 //! publish times, which are the capture times; decoded into memory when opened, so meant for
 //! episodes of seconds to minutes), or a directory.
 //!
@@ -20,10 +21,9 @@
 use std::io::Read;
 use std::path::{Path, PathBuf};
 
-use foxglove::Decode;
-
 use super::error::CameraError;
 use super::grab::Grab;
+use flowrt_episode::decode::FrameDecoder;
 use flowrt_episode::{Channel, Recording};
 
 /// The index's file name inside a recording directory.
@@ -194,10 +194,16 @@ fn mcap_frames(
     let recording = Recording::open(path).map_err(|e| e.to_string())?;
     let messages = recording.messages().map_err(|e| e.to_string())?;
     let (mut frames, mut first_ns) = (Vec::new(), None);
+    // Raw, JPEG or H.264 (an H.264 frame before the first keyframe is left out).
+    let mut decoder = FrameDecoder::new();
     for message in messages.filter(|m| m.channel.topic == topic) {
         let n = frames.len();
-        let image = foxglove::messages::RawImage::decode(&message.data[..])
-            .map_err(|e| format!("{topic} message {n} is not a foxglove.RawImage: {e}"))?;
+        let Some(image) = decoder
+            .decode(&message)
+            .map_err(|e| format!("{topic} message {n}: {e}"))?
+        else {
+            continue;
+        };
         let size = (
             image.width,
             image.height,

@@ -4,20 +4,27 @@
 //! The recorder never holds a publisher up: it drains bounded subscriber queues, and what it
 //! cannot keep up with the bus drops and counts (reported in the episode summary). A write error
 //! (a full disk) stops recording, is reported, and leaves the rest of flowrt running.
+//!
+//! Samples become messages through a [`tap::Tap`], the bus and encoder half that flowrt-live
+//! shares, so a live viewer gets the same bytes: JPEG and H.264 cameras are encoded on the
+//! recorder's thread, between drains of the small topics, so a slow encoder loses frames on the
+//! bus (counted), never robot states.
 
 use std::collections::BTreeMap;
 use std::path::PathBuf;
 use std::time::{Duration, Instant};
 
-use flowrt_runtime::bus::{Bus, BusError, Header, SliceSubscriber, Subscriber};
+use flowrt_runtime::bus::{Bus, BusError, Subscriber};
 use flowrt_runtime::lifecycle::Process;
-use flowrt_runtime::msg::{
-    self, FlowHeader, FrameHeader, PixelFormat, RecorderAction, RecorderCommand, topic,
-};
-use flowrt_runtime::time::now_ns;
+use flowrt_runtime::msg::{RecorderAction, RecorderCommand, topic};
 use rt_config::{Config, Episodes};
 
-use flowrt_episode::{Channel, EpisodeWriter, RawImage, RecordError, json};
+use flowrt_episode::encode::Messages;
+use flowrt_episode::{EpisodeWriter, RecordError};
+
+pub mod tap;
+
+use tap::{Tap, TapError};
 
 /// After a write error, the first wait before a new episode file is tried, and the longest.
 const RETRY_FIRST: Duration = Duration::from_secs(1);
@@ -36,6 +43,9 @@ pub enum StartError {
     /// The first episode file.
     #[error(transparent)]
     Record(#[from] RecordError),
+    /// The subscriptions and encoders.
+    #[error(transparent)]
+    Tap(#[from] TapError),
     /// The directory.
     #[error("cannot create recorder.directory {dir}: {source}")]
     Directory {
@@ -46,69 +56,14 @@ pub enum StartError {
     },
 }
 
-struct Subscriptions {
-    agent: SliceSubscriber<FrameHeader>,
-    hand: SliceSubscriber<FrameHeader>,
-    masks: SliceSubscriber<FrameHeader>,
-    flow: SliceSubscriber<FlowHeader>,
-    actions: Subscriber<msg::ActionChunk>,
-    state: Subscriber<msg::RobotState>,
-    events: Subscriber<msg::ServoEvent>,
-    requests: Subscriber<msg::InferRequest>,
-}
-
-impl Subscriptions {
-    fn open(bus: &Bus) -> Result<Self, BusError> {
-        Ok(Self {
-            agent: bus.slice_subscriber(topic::FRAMES_AGENT).create()?,
-            hand: bus.slice_subscriber(topic::FRAMES_HAND).create()?,
-            masks: bus.slice_subscriber(topic::WORLD_MASKS).create()?,
-            flow: bus.slice_subscriber(topic::FLOW).create()?,
-            actions: bus.subscriber(topic::ACTIONS).create()?,
-            state: bus.subscriber(topic::ROBOT_STATE).create()?,
-            events: bus.subscriber(topic::SERVO_EVENTS).create()?,
-            requests: bus.subscriber(topic::INFER_REQUEST).create()?,
-        })
-    }
-
-    /// Samples per channel published before the recorder received their publisher's first one:
-    /// a restarted recorder's gap.
-    fn missed_before_start(&self) -> [(Channel, u64); 8] {
-        [
-            (Channel::FramesAgent, self.agent.missed_before_join()),
-            (Channel::FramesHand, self.hand.missed_before_join()),
-            (Channel::WorldMasks, self.masks.missed_before_join()),
-            (Channel::Flow, self.flow.missed_before_join()),
-            (Channel::Actions, self.actions.missed_before_join()),
-            (Channel::RobotState, self.state.missed_before_join()),
-            (Channel::ServoEvents, self.events.missed_before_join()),
-            (Channel::InferRequest, self.requests.missed_before_join()),
-        ]
-    }
-
-    /// Samples lost on the bus per channel (the recorder fell behind a publisher).
-    fn lost(&self) -> [(Channel, u64); 8] {
-        [
-            (Channel::FramesAgent, self.agent.lost()),
-            (Channel::FramesHand, self.hand.lost()),
-            (Channel::WorldMasks, self.masks.lost()),
-            (Channel::Flow, self.flow.lost()),
-            (Channel::Actions, self.actions.lost()),
-            (Channel::RobotState, self.state.lost()),
-            (Channel::ServoEvents, self.events.lost()),
-            (Channel::InferRequest, self.requests.lost()),
-        ]
-    }
-}
-
-/// The episode being written and the recorder's counters.
+/// The episode being written and the recorder's counters: where the tap's messages go.
 struct Recorder<'c> {
     cfg: &'c Config,
     writer: Option<EpisodeWriter>,
     episode_started: Instant,
     episode_index: u32,
-    frames_seen: u64,
-    skipped_frames: u64,
+    /// The tap's skipped frames when this episode started.
+    skipped_at_start: u64,
     /// Messages received while no episode could be written (after a write error).
     unwritten: u64,
     /// The newest write error.
@@ -120,7 +75,7 @@ struct Recorder<'c> {
     commanded: Option<u64>,
 }
 
-impl<'c> Recorder<'c> {
+impl Recorder<'_> {
     fn episode_path(&self) -> PathBuf {
         if let Some(n) = self.commanded {
             return PathBuf::from(&self.cfg.recorder.directory).join(RecorderCommand::file_name(n));
@@ -135,14 +90,17 @@ impl<'c> Recorder<'c> {
         ))
     }
 
-    fn start_episode(&mut self) -> Result<(), RecordError> {
+    fn start_episode(&mut self, tap: &mut Tap) -> Result<(), RecordError> {
         self.episode_index += 1;
         let path = self.episode_path();
-        self.writer = Some(EpisodeWriter::create(
+        self.writer = Some(EpisodeWriter::create_with(
             &path,
             self.cfg.recorder.compression,
             self.cfg.recorder.chunk_kib,
+            &tap.channels(),
         )?);
+        // Each file opens with keyframes and a transform, so it plays from its start.
+        tap.restart();
         self.episode_started = Instant::now();
         tracing::info!("recording {}", path.display());
         Ok(())
@@ -172,7 +130,7 @@ impl<'c> Recorder<'c> {
 
     /// After a write error, tries a new episode file when its backoff is due (a full disk may
     /// have been cleared); says how much went unwritten meanwhile.
-    fn retry(&mut self) {
+    fn retry(&mut self, tap: &mut Tap) {
         let Some((at, wait)) = self.retry else {
             return;
         };
@@ -183,7 +141,7 @@ impl<'c> Recorder<'c> {
         if Instant::now() < at {
             return;
         }
-        match self.start_episode() {
+        match self.start_episode(tap) {
             Ok(()) => {
                 self.retry = None;
                 let path = self.writer.as_ref().map(|w| w.path().display().to_string());
@@ -212,35 +170,16 @@ impl<'c> Recorder<'c> {
         }
     }
 
-    fn frame(&mut self, channel: Channel, frame: &flowrt_runtime::bus::ReceivedSlice<FrameHeader>) {
-        let h = *frame.header();
-        let every = u64::from(self.cfg.recorder.frame_every);
-        if channel != Channel::WorldMasks {
-            self.frames_seen += 1;
-        }
-        if h.seq() % every != 0 {
-            self.skipped_frames += 1;
+    /// Writes the messages one sample encoded to; a sample received while no episode can be
+    /// written counts once as unwritten.
+    fn write_all(&mut self, messages: Messages<'_>) {
+        if messages.len() == 0 {
             return;
         }
-        let (frame_id, encoding) = match (channel, PixelFormat::try_from(h.format)) {
-            (Channel::FramesAgent, _) => ("agent", "rgb8"),
-            (Channel::FramesHand, _) => ("hand", "rgb8"),
-            (_, Ok(PixelFormat::Label8)) => ("agent_labels", "mono8"),
-            _ => ("agent_labels", "mono8"),
-        };
-        let image = RawImage {
-            stamp_unix_ns: 0,
-            frame_id,
-            width: h.width,
-            height: h.height,
-            encoding,
-            step: h.stride_bytes,
-            data: frame.payload(),
-        };
-        self.write(|w| w.write_image(channel, image, now_ns(), h.capture_ns));
+        self.write(|w| messages.into_iter().try_for_each(|m| w.write_message(&m)));
     }
 
-    fn summary(&self, ports: &Subscriptions) -> BTreeMap<String, String> {
+    fn summary(&self, tap: &Tap) -> BTreeMap<String, String> {
         let mut s = BTreeMap::new();
         let w = &self.cfg.world;
         s.insert("task".to_owned(), w.task.to_string());
@@ -259,7 +198,12 @@ impl<'c> Recorder<'c> {
             "frame_every".to_owned(),
             self.cfg.recorder.frame_every.to_string(),
         );
-        s.insert("skipped_frames".to_owned(), self.skipped_frames.to_string());
+        let skipped = tap.skipped_frames() - self.skipped_at_start;
+        s.insert("skipped_frames".to_owned(), skipped.to_string());
+        s.insert("encode_errors".to_owned(), tap.encode_errors().to_string());
+        let camera = |e: rt_config::CameraEncoding| rt_config::Choice::name(e).to_owned();
+        s.insert("agent_encoding".to_owned(), camera(self.cfg.recorder.agent));
+        s.insert("hand_encoding".to_owned(), camera(self.cfg.recorder.hand));
         s.insert("unwritten".to_owned(), self.unwritten.to_string());
         if let Some(writer) = &self.writer {
             s.insert(
@@ -273,10 +217,10 @@ impl<'c> Recorder<'c> {
                 s.insert(format!("messages{}", channel.topic()), n.to_string());
             }
         }
-        for (channel, lost) in ports.lost() {
+        for (channel, lost) in tap.lost() {
             s.insert(format!("lost{}", channel.topic()), lost.to_string());
         }
-        for (channel, missed) in ports.missed_before_start() {
+        for (channel, missed) in tap.missed_before_start() {
             s.insert(
                 format!("missed_before_start{}", channel.topic()),
                 missed.to_string(),
@@ -285,8 +229,8 @@ impl<'c> Recorder<'c> {
         s
     }
 
-    fn finish_episode(&mut self, ports: &Subscriptions) {
-        let summary = self.summary(ports);
+    fn finish_episode(&mut self, tap: &Tap) {
+        let summary = self.summary(tap);
         if let Some(writer) = self.writer.take() {
             match writer.finish(&summary) {
                 Ok(path) => {
@@ -305,25 +249,25 @@ impl<'c> Recorder<'c> {
 impl Recorder<'_> {
     /// Starts or stops a commanded episode; ignored, with a warning, in `timed` mode (a stray
     /// command must not cut a deployment's recording).
-    fn command(&mut self, command: &RecorderCommand, ports: &Subscriptions) {
+    fn command(&mut self, command: &RecorderCommand, tap: &mut Tap) {
         if self.cfg.recorder.episodes != Episodes::Commanded {
             tracing::warn!("recorder/control ignored: recorder.episodes is \"timed\"");
             return;
         }
         match RecorderAction::try_from(command.action) {
             Ok(RecorderAction::Start) => {
-                self.finish_episode(ports);
+                self.finish_episode(tap);
                 self.commanded = Some(command.episode);
                 // The next episode starts with nothing unwritten or skipped of its own.
-                (self.skipped_frames, self.unwritten) = (0, 0);
-                if let Err(e) = self.start_episode() {
+                (self.skipped_at_start, self.unwritten) = (tap.skipped_frames(), 0);
+                if let Err(e) = self.start_episode(tap) {
                     tracing::error!("{e}");
                     self.failure = Some(e.to_string());
                     self.retry = Some((Instant::now() + RETRY_FIRST, RETRY_FIRST));
                 }
             }
             Ok(RecorderAction::Stop) => {
-                self.finish_episode(ports);
+                self.finish_episode(tap);
                 self.commanded = None;
             }
             Err(e) => tracing::warn!("recorder/control: {e}"),
@@ -363,14 +307,13 @@ pub fn run(process: &mut Process) -> Result<Report, StartError> {
         dir: cfg.recorder.directory.clone(),
         source,
     })?;
-    let ports = Subscriptions::open(bus)?;
+    let mut tap = Tap::open(bus, cfg)?;
     let mut rec = Recorder {
         cfg,
         writer: None,
         episode_started: Instant::now(),
         episode_index: 0,
-        frames_seen: 0,
-        skipped_frames: 0,
+        skipped_at_start: 0,
         unwritten: 0,
         failure: None,
         retry: None,
@@ -379,7 +322,7 @@ pub fn run(process: &mut Process) -> Result<Report, StartError> {
     };
     let control: Subscriber<RecorderCommand> = bus.subscriber(topic::RECORDER_CONTROL).create()?;
     if cfg.recorder.episodes == Episodes::Timed {
-        rec.start_episode()?;
+        rec.start_episode(&mut tap)?;
     }
     process.ready("");
     let mut last_status = Instant::now();
@@ -387,11 +330,11 @@ pub fn run(process: &mut Process) -> Result<Report, StartError> {
     let mut last_flush = Instant::now();
     while !process.stop_requested() {
         while let Ok(Some(command)) = control.receive() {
-            drain(&mut rec, &ports);
-            rec.command(&command, &ports);
+            tap.drain(&mut |m| rec.write_all(m));
+            rec.command(&command, &mut tap);
         }
-        drain(&mut rec, &ports);
-        rec.retry();
+        tap.drain(&mut |m| rec.write_all(m));
+        rec.retry(&mut tap);
         if last_flush.elapsed() >= flush_every {
             last_flush = Instant::now();
             rec.flush();
@@ -400,8 +343,8 @@ pub fn run(process: &mut Process) -> Result<Report, StartError> {
             && cfg.recorder.episode_s > 0.0
             && rec.episode_started.elapsed().as_secs_f64() >= cfg.recorder.episode_s
         {
-            rec.finish_episode(&ports);
-            if let Err(e) = rec.start_episode() {
+            rec.finish_episode(&tap);
+            if let Err(e) = rec.start_episode(&mut tap) {
                 tracing::error!("{e}");
                 rec.failure = Some(e.to_string());
                 rec.retry = Some((Instant::now() + RETRY_FIRST, RETRY_FIRST));
@@ -409,26 +352,28 @@ pub fn run(process: &mut Process) -> Result<Report, StartError> {
         }
         if last_status.elapsed() >= Duration::from_secs(1) {
             last_status = Instant::now();
-            let lost: u64 = ports.lost().iter().map(|(_, n)| n).sum();
             let state = match (&rec.writer, &rec.failure) {
                 (None, Some(f)) => format!("STOPPED ({f})"),
                 (None, None) => "waiting for an episode".to_owned(),
                 _ => "recording".to_owned(),
             };
-            let missed: u64 = ports.missed_before_start().iter().map(|(_, n)| n).sum();
+            let missed: u64 = tap.missed_before_start().iter().map(|(_, n)| n).sum();
             process.health().status(&format!(
-                "{state} frames={} lost={lost} missed_before_start={missed} unwritten={}",
-                rec.frames_seen, rec.unwritten
+                "{state} frames={} lost={} missed_before_start={missed} unwritten={} encode_errors={}",
+                tap.frames_seen(),
+                tap.lost_total(),
+                rec.unwritten,
+                tap.encode_errors()
             ));
             process.health().watchdog();
         }
         std::thread::sleep(POLL);
     }
-    drain(&mut rec, &ports);
-    rec.finish_episode(&ports);
+    tap.drain(&mut |m| rec.write_all(m));
+    rec.finish_episode(&tap);
     let report = Report {
         episodes: rec.finished,
-        lost: ports.lost().iter().map(|(_, n)| n).sum(),
+        lost: tap.lost_total(),
         failure: rec.failure,
     };
     for path in &report.episodes {
@@ -444,74 +389,4 @@ pub fn run(process: &mut Process) -> Result<Report, StartError> {
         tracing::error!("recording failed: {f}");
     }
     Ok(report)
-}
-
-/// Reads everything that arrived since the last drain.
-fn drain(rec: &mut Recorder<'_>, ports: &Subscriptions) {
-    for (channel, sub) in [
-        (Channel::FramesAgent, &ports.agent),
-        (Channel::FramesHand, &ports.hand),
-        (Channel::WorldMasks, &ports.masks),
-    ] {
-        while let Ok(Some(frame)) = sub.receive() {
-            rec.frame(channel, &frame);
-        }
-    }
-    while let Ok(Some(flow)) = ports.flow.receive() {
-        let h = *flow.header();
-        let image = RawImage {
-            stamp_unix_ns: 0,
-            frame_id: "flow",
-            width: h.width,
-            height: h.height * h.h_f,
-            encoding: "mono8",
-            step: h.width,
-            data: flow.payload(),
-        };
-        rec.write(|w| w.write_image(Channel::Flow, image, now_ns(), h.t_obs_ns));
-    }
-    while let Ok(Some(s)) = ports.actions.receive() {
-        let publish = s.stamp().publish_ns;
-        rec.write(|w| {
-            w.write_json(
-                Channel::Actions,
-                &json::ActionChunk::from(&*s),
-                now_ns(),
-                publish,
-            )
-        });
-    }
-    while let Ok(Some(s)) = ports.state.receive() {
-        let publish = s.stamp().publish_ns;
-        rec.write(|w| {
-            w.write_json(
-                Channel::RobotState,
-                &json::RobotState::from(&*s),
-                now_ns(),
-                publish,
-            )
-        });
-    }
-    while let Ok(Some(s)) = ports.events.receive() {
-        let publish = s.stamp().publish_ns;
-        rec.write(|w| {
-            w.write_json(
-                Channel::ServoEvents,
-                &json::ServoEvent::from(&*s),
-                now_ns(),
-                publish,
-            )
-        });
-    }
-    while let Ok(Some(s)) = ports.requests.receive() {
-        let publish = s.stamp().publish_ns;
-        rec.write(|w| {
-            w.write_json(
-                Channel::InferRequest,
-                &json::InferRequest::from(&*s),
-                now_ns(),
-                publish,
-            )
-        });
-    }
 }

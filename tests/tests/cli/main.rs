@@ -8,5 +8,6 @@ mod e2e_harness;
 mod help;
 mod ipc_bench;
 mod recorder;
+mod recording_formats;
 mod systemd_units;
 mod up;

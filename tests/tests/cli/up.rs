@@ -167,11 +167,13 @@ fn the_default_deployment_executes_chunks_rejects_none_and_records_every_topic()
     let every = [
         "/actions",
         "/flow",
+        "/flow/annotations",
         "/frames/agent",
         "/frames/hand",
         "/infer/request",
         "/robot/state",
         "/servo/events",
+        "/tf",
         "/world/masks",
     ];
     assert_eq!(topics, BTreeSet::from(every));
