@@ -78,6 +78,16 @@ enum Command {
     },
     /// Closed-loop evaluation in the synthetic world (success, jerkiness, late/starved; --table).
     Eval(eval::EvalArgs),
+    /// Write demo episodes in another format (`flowrt export lerobot EPISODES... --out DIR`).
+    Export {
+        #[command(subcommand)]
+        format: flowrt_learn::lerobot::ExportFormat,
+    },
+    /// Read another format into demo episodes (`flowrt import lerobot DIR --out DEMOS`).
+    Import {
+        #[command(subcommand)]
+        format: flowrt_learn::lerobot::ImportFormat,
+    },
 }
 
 #[derive(Debug, Subcommand)]
@@ -166,6 +176,14 @@ fn main() -> ExitCode {
         Command::Train { model } => ("train", train_and_print(&model)),
         // These errors say their causes themselves.
         Command::Eval(args) => ("eval", eval::main(args).map_err(|e| anyhow::anyhow!("{e}"))),
+        Command::Export { format } => (
+            "export",
+            flowrt_learn::lerobot::export_main(&format).map_err(anyhow::Error::from),
+        ),
+        Command::Import { format } => (
+            "import",
+            flowrt_learn::lerobot::import_main(&format).map_err(anyhow::Error::from),
+        ),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

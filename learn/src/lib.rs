@@ -14,6 +14,7 @@ mod executed;
 pub mod human;
 pub mod human_masks;
 pub mod label;
+pub mod lerobot;
 mod mask;
 pub mod meta;
 pub mod record;

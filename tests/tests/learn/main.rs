@@ -8,6 +8,7 @@ mod eval_success;
 mod label_measure;
 mod label_page;
 mod label_plugin;
+mod lerobot;
 mod record_human;
 mod teleop;
 mod train_cli;
