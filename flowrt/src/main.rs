@@ -56,6 +56,10 @@ enum Command {
         /// Where the per-service logs go (default: $XDG_STATE_HOME/flowrt/up/<UTC time>).
         #[arg(long, value_name = "DIR")]
         log_dir: Option<PathBuf>,
+        /// Serve a live view to Foxglove (flowrt-live on `[live] host:port`, loopback by
+        /// default): open ws://127.0.0.1:8765 in Foxglove with docs/foxglove/flowrt.json.
+        #[arg(long)]
+        live: bool,
     },
     /// Inspect recorded episodes (MCAP files of flowrt-recorder).
     Episode {
@@ -153,6 +157,7 @@ fn main() -> ExitCode {
             seconds,
             verbose,
             log_dir,
+            live,
         } => {
             let options = UpOptions {
                 seconds,
@@ -161,7 +166,10 @@ fn main() -> ExitCode {
             };
             let result = Config::load(config.as_deref())
                 .map_err(anyhow::Error::from)
-                .and_then(|cfg| flowrt_up::up(&cfg, &options));
+                .and_then(|mut cfg| {
+                    cfg.live.enabled |= live;
+                    flowrt_up::up(&cfg, &options)
+                });
             match result {
                 Ok(outcome) if outcome.clean => return ExitCode::SUCCESS,
                 Ok(_) => return ExitCode::FAILURE,

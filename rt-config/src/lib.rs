@@ -17,6 +17,7 @@
 mod cadence;
 mod cameras;
 mod error;
+mod live;
 mod models;
 mod reader;
 mod robot;
@@ -33,6 +34,7 @@ use serde::Serialize;
 pub use cadence::{Cadence, Mode};
 pub use cameras::{Backend, Camera, Cameras, Scenario, World};
 pub use error::{ConfigErrors, Problem};
+pub use live::Live;
 pub use models::{
     FlowOutput, FlowTimeout, ModelCommon, Policy, PolicyBackend, Predictor, Preset, Trigger,
 };
@@ -74,6 +76,8 @@ pub struct Config {
     pub ursim: Ursim,
     /// Teleoperation (`flowrt teleop`) and the trimming of recorded demos.
     pub teleop: Teleop,
+    /// The live view (flowrt-live).
+    pub live: Live,
 }
 
 impl Section for Config {
@@ -91,6 +95,7 @@ impl Section for Config {
             bus: r.section("bus"),
             ursim: r.section("ursim"),
             teleop: r.section("teleop"),
+            live: r.section("live"),
         }
     }
 }

@@ -43,6 +43,8 @@ pub struct Rt {
     pub policy: RtService,
     /// flowrt-recorder.
     pub recorder: RtService,
+    /// flowrt-live.
+    pub live: RtService,
     /// flowrt-ursim.
     pub ursim: RtService,
 }
@@ -57,6 +59,7 @@ impl Section for Rt {
             predictor: r.section_with("predictor", |r| RtService::read(r, 0, false, false)),
             policy: r.section_with("policy", |r| RtService::read(r, 0, false, false)),
             recorder: r.section_with("recorder", |r| RtService::read(r, 0, false, false)),
+            live: r.section_with("live", |r| RtService::read(r, 0, false, false)),
             ursim: r.section_with("ursim", |r| RtService::read(r, 0, false, false)),
         }
     }
@@ -76,12 +79,13 @@ impl Rt {
     }
 
     /// Every service but the servo, with its name.
-    pub fn others(&self) -> [(&'static str, &RtService); 5] {
+    pub fn others(&self) -> [(&'static str, &RtService); 6] {
         [
             ("camera", &self.camera),
             ("predictor", &self.predictor),
             ("policy", &self.policy),
             ("recorder", &self.recorder),
+            ("live", &self.live),
             ("ursim", &self.ursim),
         ]
     }

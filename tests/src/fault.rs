@@ -208,10 +208,12 @@ impl Up {
         pid_in(&line)
     }
 
-    /// Waits until the whole deployment is up (its last service, the recorder or the policy,
-    /// reported ready).
+    /// Waits until the whole deployment is up (its last service, the live view, the recorder or
+    /// the policy, reported ready).
     pub fn wait_all_ready(&mut self) {
-        let last = if self.config.recorder.enabled {
+        let last = if self.config.live.enabled {
+            "live"
+        } else if self.config.recorder.enabled {
             "recorder"
         } else if self.config.policy.backend == rt_config::PolicyBackend::Rust {
             "policy"

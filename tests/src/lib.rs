@@ -2,6 +2,7 @@
 
 pub mod camera;
 pub mod fault;
+pub mod foxglove_ws;
 pub mod python;
 pub mod service;
 pub mod servo;

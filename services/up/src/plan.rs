@@ -66,6 +66,9 @@ fn needed(cfg: &Config) -> Vec<ServiceSpec> {
     if cfg.recorder.enabled {
         services.push(spec("recorder", "flowrt-recorder", 10, 10, false));
     }
+    if cfg.live.enabled {
+        services.push(spec("live", "flowrt-live", 10, 10, false));
+    }
     services
 }
 
@@ -95,11 +98,15 @@ mod tests {
 
     #[test]
     fn each_watchdog_is_the_one_its_systemd_unit_sets() {
-        let cfg = Config::from_toml_str("[recorder]\nenabled = true\n", "t.toml").unwrap();
+        let cfg = Config::from_toml_str(
+            "[recorder]\nenabled = true\n[live]\nenabled = true\n",
+            "t.toml",
+        )
+        .unwrap();
         let units = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../deploy/systemd");
         let plan = Plan::for_config(&cfg);
         let services: Vec<_> = plan.services.iter().filter(|s| s.name != "ursim").collect();
-        assert_eq!(services.len(), 5, "{services:?}");
+        assert_eq!(services.len(), 6, "{services:?}");
         for spec in services {
             let unit = std::fs::read_to_string(units.join(format!("{}.service", spec.binary)))
                 .unwrap_or_else(|e| panic!("the unit of {}: {e}", spec.binary));

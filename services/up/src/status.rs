@@ -57,6 +57,13 @@ pub fn line(elapsed_s: f64, services: &[ServiceStatus<'_>]) -> String {
         (Some(m), _) => line.push_str(&format!(" | box {m} m from its goal")),
         _ => {}
     }
+    if let Some(live) = of("live") {
+        line.push_str(&format!(
+            " | live viewers {}, lost {}",
+            get(Some(live), "viewers"),
+            get(Some(live), "lost")
+        ));
+    }
     // The recorder's STATUS starts with STOPPED after a write error (a full disk); its log says why.
     if of("recorder").is_some_and(|s| s.starts_with("STOPPED")) {
         line.push_str(", recording STOPPED (see flowrt-recorder's error)");
@@ -120,6 +127,16 @@ mod tests {
             line(12.0, &services),
             "[   12 s] chunks 31 | late 2 starved 1 rejected 0 | servo wake-up p99 240 us, missed periods 7, faults 0 | inference p50 predictor 41.20 ms, policy 120.50 ms | frames dropped 3, recorder lost 0 | ursim restarting (restarts 1)"
         );
+    }
+
+    #[test]
+    fn the_live_view_shows_its_viewers_and_losses_only_when_it_runs() {
+        let live = up(
+            "live",
+            "serving ws://127.0.0.1:8765 viewers=2 logged=900 lost=3",
+        );
+        assert!(line(1.0, &[live]).ends_with(" | live viewers 2, lost 3"));
+        assert!(!line(1.0, &[up("servo", "chunks=1")]).contains("live"));
     }
 
     #[test]

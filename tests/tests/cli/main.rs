@@ -7,6 +7,7 @@ mod dependency_rule;
 mod e2e_harness;
 mod help;
 mod ipc_bench;
+mod live;
 mod recorder;
 mod recording_formats;
 mod systemd_units;

@@ -16,7 +16,12 @@ fn unit(name: &str) -> String {
     std::fs::read_to_string(units_dir().join(name)).unwrap_or_else(|e| panic!("{name}: {e}"))
 }
 
-const SERVICES: [&str; 5] = ["servo", "camera", "predictor", "policy", "recorder"];
+/// The services flowrt.target starts.
+const CORE: [&str; 5] = ["servo", "camera", "predictor", "policy", "recorder"];
+
+/// Every service with a unit: the core and the live view, which `systemctl enable flowrt-live`
+/// adds to the target.
+const SERVICES: [&str; 6] = ["servo", "camera", "predictor", "policy", "recorder", "live"];
 
 #[test]
 fn units_pass_systemd_analyze_verify_without_warnings() {
@@ -106,7 +111,7 @@ fn services_start_in_dependency_order() {
         );
     }
     let target = unit("flowrt.target");
-    for s in SERVICES {
+    for s in CORE {
         assert!(
             target.contains(&format!("flowrt-{s}.service")),
             "flowrt.target does not pull in {s}"
