@@ -165,21 +165,22 @@ pub fn read_meta(path: &Path) -> Result<EpisodeMeta, DatasetError> {
 const ROBOT_MODE_RUNNING: i32 = 7;
 
 /// An image message: its capture time (Unix ns) and the undecoded protobuf.
-type Image = (u64, Vec<u8>);
+pub(crate) type Image = (u64, Vec<u8>);
 
 /// The messages of one episode that the steps are built from.
 #[derive(Default)]
-struct Raw {
-    agent: Vec<Image>,
-    hand: Vec<Image>,
-    labels: BTreeMap<u64, Vec<u8>>,
-    /// Robot states with their publish time, Unix ns.
-    states: Vec<(u64, json::RobotState)>,
+pub(crate) struct Raw {
+    /// Agent frames as RawImage bytes, in capture order, with their capture time (Unix ns).
+    pub(crate) agent: Vec<Image>,
+    pub(crate) hand: Vec<Image>,
+    pub(crate) labels: BTreeMap<u64, Vec<u8>>,
+    /// Robot states of a running arm with their publish time, Unix ns.
+    pub(crate) states: Vec<(u64, json::RobotState)>,
     /// The chunks as recorded (`t_obs` monotonic).
-    chunks: Vec<json::ActionChunk>,
+    pub(crate) chunks: Vec<json::ActionChunk>,
 }
 
-fn read_raw(rec: &Recording) -> Result<Raw, ReadError> {
+pub(crate) fn read_raw(rec: &Recording) -> Result<Raw, ReadError> {
     let mut raw = Raw::default();
     // Compressed cameras (JPEG, H.264) are decoded here into RawImage bytes, as a raw recording
     // holds them; an H.264 frame before the first keyframe is left out.
@@ -246,7 +247,7 @@ pub(crate) fn frame_labels(
 }
 
 /// Unix minus monotonic time of the recording, from its robot states (see the module doc).
-fn clock_offset(states: &[(u64, json::RobotState)]) -> Option<i128> {
+pub(crate) fn clock_offset(states: &[(u64, json::RobotState)]) -> Option<i128> {
     states
         .iter()
         .map(|(publish, s)| *publish as i128 - i128::from(s.host_ns))
@@ -254,12 +255,12 @@ fn clock_offset(states: &[(u64, json::RobotState)]) -> Option<i128> {
 }
 
 /// Monotonic `t_ns` on the Unix axis of the recording's clock `offset`.
-fn unix_ns(t_ns: u64, offset: i128) -> u64 {
+pub(crate) fn unix_ns(t_ns: u64, offset: i128) -> u64 {
     (i128::from(t_ns) + offset).max(0) as u64
 }
 
 /// The robot states as the servo published them, `host_ns` moved onto the Unix axis.
-fn history(states: &[(u64, json::RobotState)], offset: i128) -> ProprioHistory {
+pub(crate) fn history(states: &[(u64, json::RobotState)], offset: i128) -> ProprioHistory {
     let mut h = ProprioHistory::new(states.len());
     for (_, s) in states {
         h.push(&msg::RobotState {
@@ -462,12 +463,7 @@ fn label_steps(
     let recorded: Vec<RecordedChunk<'_>> = raw
         .chunks
         .iter()
-        .map(|c| RecordedChunk {
-            id: c.chunk_id,
-            t_obs_unix_ns: unix_ns(c.t_obs_ns, offset),
-            dt_ns: c.dt_ns,
-            actions: &c.actions,
-        })
+        .map(|c| RecordedChunk::of(c, offset))
         .collect();
     let done = match meta.labels {
         Labels::Planned => Vec::new(),

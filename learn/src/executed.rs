@@ -6,6 +6,7 @@
 //! robot states name the chunk and the action each tick executed, which is enough to rebuild
 //! every executed waypoint exactly as the servo composed it.
 
+use flowrt_episode::json;
 use flowrt_runtime::motion::TcpPose;
 use flowrt_runtime::msg::ACTION_DIM;
 use flowrt_runtime::schedule::action::{apply, delta_action};
@@ -25,6 +26,19 @@ pub struct RecordedChunk<'a> {
     pub t_obs_unix_ns: u64,
     pub dt_ns: u64,
     pub actions: &'a [[f64; ACTION_DIM]],
+}
+
+impl<'a> RecordedChunk<'a> {
+    /// A recorded chunk with its `t_obs` moved onto the recording's Unix axis (`offset`: Unix
+    /// minus monotonic time, see [`crate::dataset`]).
+    pub fn of(c: &'a json::ActionChunk, offset: i128) -> Self {
+        Self {
+            id: c.chunk_id,
+            t_obs_unix_ns: crate::dataset::unix_ns(c.t_obs_ns, offset),
+            dt_ns: c.dt_ns,
+            actions: &c.actions,
+        }
+    }
 }
 
 /// The waypoints the servo executed, in order: `ticks` are the `(chunk_id, action_index)` of

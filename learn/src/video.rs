@@ -1323,6 +1323,7 @@ fn sample_table(stbl: &[u8], file_len: u64) -> Result<(Vec<Sample>, Vec<i64>, u6
 #[cfg(test)]
 mod tests {
     use super::*;
+    use flowrt_episode::h264::psnr_db;
 
     /// A camera-like scene: smooth shading, a textured floor and two moving objects.
     pub(crate) fn scene(w: u32, h: u32, k: u32) -> Vec<u8> {
@@ -1365,16 +1366,6 @@ mod tests {
             }
         }
         rgb
-    }
-
-    pub(crate) fn psnr_db(a: &[u8], b: &[u8]) -> f64 {
-        assert_eq!(a.len(), b.len());
-        let se: f64 = a
-            .iter()
-            .zip(b)
-            .map(|(&x, &y)| (f64::from(x) - f64::from(y)).powi(2))
-            .sum();
-        10.0 * (255.0f64 * 255.0 * a.len() as f64 / se.max(1e-9)).log10()
     }
 
     fn write(path: &Path, w: u32, h: u32, fps: u32, n: u32) -> (VideoInfo, Vec<Vec<u8>>) {

@@ -5,7 +5,6 @@
 use std::path::{Path, PathBuf};
 
 use flowrt_episode::{Channel, ReadError, Recording};
-use foxglove::Decode;
 
 use super::Rgb;
 
@@ -41,11 +40,16 @@ impl Frames {
     pub fn read(path: &Path) -> Result<Self, FramesError> {
         let topic = Channel::FramesAgent.topic();
         let rec = Recording::open(path)?;
-        let mut messages: Vec<(u64, Vec<u8>)> = rec
-            .messages()?
-            .filter(|m| m.channel.topic == topic)
-            .map(|m| (m.publish_time, m.data.into_owned()))
-            .collect();
+        // Decoded in recorded order (an H.264 stream must be), then put in capture order.
+        let mut messages = Vec::new();
+        for (index, frame) in rec.frames(topic)?.enumerate() {
+            let frame = frame.map_err(|e| FramesError::Frame {
+                path: path.to_owned(),
+                index,
+                detail: e.to_string(),
+            })?;
+            messages.push((frame.message.publish_time, frame.image));
+        }
         messages.sort_by_key(|m| m.0);
         if messages.is_empty() {
             return Err(FramesError::NoFrames {
@@ -58,14 +62,12 @@ impl Frames {
             height: 0,
             rgb: Vec::with_capacity(messages.len()),
         };
-        for (index, (_, data)) in messages.iter().enumerate() {
+        for (index, (_, image)) in messages.iter().enumerate() {
             let bad = |detail: String| FramesError::Frame {
                 path: path.to_owned(),
                 index,
                 detail,
             };
-            let image = foxglove::messages::RawImage::decode(data.as_slice())
-                .map_err(|e| bad(format!("not a foxglove.RawImage: {e}")))?;
             let (width, height) = (image.width as usize, image.height as usize);
             if index == 0 {
                 (frames.width, frames.height) = (width, height);
@@ -75,7 +77,7 @@ impl Frames {
                     frames.width, frames.height
                 )));
             }
-            frames.rgb.push(tight_rgb(&image).map_err(bad)?);
+            frames.rgb.push(tight_rgb(image).map_err(bad)?);
         }
         Ok(frames)
     }

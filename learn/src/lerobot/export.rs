@@ -10,13 +10,12 @@
 //! share the first one's convention (actions are recomputed from poses, so any convention is
 //! exact). Human demos have no state or action and are skipped with a message.
 
-use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 use arrow_array::ArrayRef;
-use flowrt_episode::{Channel, Recording, json};
-use flowrt_infer::proprio::{PROPRIO_DIM, ProprioHistory, tcp_pose};
+use flowrt_episode::Recording;
+use flowrt_infer::proprio::{PROPRIO_DIM, tcp_pose};
 use flowrt_runtime::msg;
 use foxglove::Decode;
 use rt_config::{ActionFrame, Choice, Rotation};
@@ -29,7 +28,7 @@ use super::info::{
 use super::parquet as pq;
 use super::resample::{CommandPath, frame_action, grid_ns, nearest};
 use super::stats::{self, Kind, Stats};
-use crate::dataset::{episode_paths, read_meta};
+use crate::dataset::{Raw, clock_offset, episode_paths, history, read_meta, read_raw, unix_ns};
 use crate::executed::{RecordedChunk, executed};
 use crate::meta::{Embodiment, EpisodeMeta, task_labels};
 use crate::video::Mp4Writer;
@@ -101,59 +100,17 @@ pub struct VideoReport {
     pub bytes: u64,
 }
 
-/// An image message's capture time (Unix ns) and undecoded protobuf.
-type Image = (u64, Vec<u8>);
-
-/// The messages of one robot demo that its frames are made of.
+/// One robot demo: what it is and the messages its frames are made of (read as the dataset
+/// loader reads them, compressed cameras decoded).
 struct Recorded {
     meta: EpisodeMeta,
-    agent: Vec<Image>,
-    hand: Vec<Image>,
-    labels: BTreeMap<u64, Vec<u8>>,
-    /// Robot states of a running arm, with their publish time (Unix ns).
-    states: Vec<(u64, json::RobotState)>,
-    chunks: Vec<json::ActionChunk>,
+    raw: Raw,
 }
-
-/// RTDE `robot_mode` of a running arm (as the dataset loader filters states).
-const ROBOT_MODE_RUNNING: i32 = 7;
 
 impl Recorded {
     fn read(meta: EpisodeMeta) -> Result<Self, LeRobotError> {
-        let rec = Recording::open(&meta.path)?;
-        let mut r = Recorded {
-            meta,
-            agent: Vec::new(),
-            hand: Vec::new(),
-            labels: BTreeMap::new(),
-            states: Vec::new(),
-            chunks: Vec::new(),
-        };
-        for m in rec.messages()? {
-            let t = m.publish_time;
-            let topic = m.channel.topic.as_str();
-            if topic == Channel::FramesAgent.topic() {
-                r.agent.push((t, m.data.into()));
-            } else if topic == Channel::FramesHand.topic() {
-                r.hand.push((t, m.data.into()));
-            } else if topic == Channel::WorldMasks.topic() {
-                r.labels.insert(t, m.data.into());
-            } else if topic == Channel::Actions.topic() {
-                if let Ok(c) = serde_json::from_slice::<json::ActionChunk>(&m.data) {
-                    r.chunks.push(c);
-                }
-            } else if topic == Channel::RobotState.topic()
-                && let Ok(s) = serde_json::from_slice::<json::RobotState>(&m.data)
-                && s.robot_mode == ROBOT_MODE_RUNNING
-                && s.tcp_pose.iter().any(|v| *v != 0.0)
-            {
-                r.states.push((t, s));
-            }
-        }
-        r.agent.sort_by_key(|f| f.0);
-        r.hand.sort_by_key(|f| f.0);
-        r.states.sort_by_key(|s| s.1.host_ns);
-        Ok(r)
+        let raw = read_raw(&Recording::open(&meta.path)?)?;
+        Ok(Self { meta, raw })
     }
 }
 
@@ -168,42 +125,22 @@ struct Sampled {
     action: Vec<Vec<f32>>,
 }
 
-/// Unix minus monotonic time of the recording (the smallest publish delay; see
-/// `flowrt_learn::dataset`).
-fn clock_offset(states: &[(u64, json::RobotState)]) -> Option<i128> {
-    states
-        .iter()
-        .map(|(publish, s)| *publish as i128 - i128::from(s.host_ns))
-        .min()
-}
-
-fn unix_ns(t_ns: u64, offset: i128) -> u64 {
-    (i128::from(t_ns) + offset).max(0) as u64
-}
-
 fn sample(r: &Recorded, fps: u32, conv: (ActionFrame, Rotation)) -> Result<Sampled, LeRobotError> {
     let path = &r.meta.path;
     let fail = |detail: &str| LeRobotError::Episode {
         path: path.clone(),
         detail: detail.to_owned(),
     };
-    let offset = clock_offset(&r.states)
+    let offset = clock_offset(&r.raw.states)
         .ok_or_else(|| fail("has no robot state of a running arm; only robot demos export"))?;
-    let mut history = ProprioHistory::new(r.states.len());
-    for (_, s) in &r.states {
-        history.push(&msg::RobotState {
-            host_ns: unix_ns(s.host_ns, offset),
-            tcp_pose: s.tcp_pose,
-            gripper_width_m: s.gripper_width_m,
-            ..msg::RobotState::default()
-        });
-    }
-    let agent_t: Vec<u64> = r.agent.iter().map(|f| f.0).collect();
+    let history = history(&r.raw.states, offset);
+    let agent_t: Vec<u64> = r.raw.agent.iter().map(|f| f.0).collect();
     if agent_t.is_empty() {
         return Err(fail("has no agent-view frames"));
     }
     // The motion's span, widened to the frame either side of it.
     let moving: Vec<u64> = r
+        .raw
         .states
         .iter()
         .filter(|(_, s)| s.action_index.is_some())
@@ -220,16 +157,13 @@ fn sample(r: &Recorded, fps: u32, conv: (ActionFrame, Rotation)) -> Result<Sampl
     // The commanded path: each executed waypoint, and the first chunk's anchor before them.
     let pose_at = |t: u64| history.at(t).map(|p| tcp_pose(&p));
     let recorded: Vec<RecordedChunk<'_>> = r
+        .raw
         .chunks
         .iter()
-        .map(|c| RecordedChunk {
-            id: c.chunk_id,
-            t_obs_unix_ns: unix_ns(c.t_obs_ns, offset),
-            dt_ns: c.dt_ns,
-            actions: &c.actions,
-        })
+        .map(|c| RecordedChunk::of(c, offset))
         .collect();
     let ticks = r
+        .raw
         .states
         .iter()
         .filter_map(|(_, s)| Some((s.chunk_id, s.action_index?)));
@@ -246,7 +180,7 @@ fn sample(r: &Recorded, fps: u32, conv: (ActionFrame, Rotation)) -> Result<Sampl
     }
     let command = CommandPath::new(points);
     let period_ns = (1e9 / f64::from(fps)).round() as u64;
-    let hand_t: Vec<u64> = r.hand.iter().map(|f| f.0).collect();
+    let hand_t: Vec<u64> = r.raw.hand.iter().map(|f| f.0).collect();
     let mut s = Sampled {
         t0,
         agent: Vec::new(),
@@ -444,7 +378,7 @@ pub fn run(args: &ExportArgs) -> Result<ExportReport, LeRobotError> {
             let mut cols = vec![Vec::new(), Vec::new(), Vec::new()];
             for k in 0..s.agent.len() {
                 let (w, h, rgb) = match v.key {
-                    AGENT => decode_rgb(&path, "agent", &r.agent[s.agent[k]].1, None)?,
+                    AGENT => decode_rgb(&path, "agent", &r.raw.agent[s.agent[k]].1, None)?,
                     HAND => {
                         let Some(j) = s.hand[k] else {
                             return Err(LeRobotError::Episode {
@@ -453,14 +387,15 @@ pub fn run(args: &ExportArgs) -> Result<ExportReport, LeRobotError> {
                                     .into(),
                             });
                         };
-                        decode_rgb(&path, "hand", &r.hand[j].1, None)?
+                        decode_rgb(&path, "hand", &r.raw.hand[j].1, None)?
                     }
                     _ => {
-                        let t = r.agent[s.agent[k]].0;
+                        let t = r.raw.agent[s.agent[k]].0;
                         let label = r
+                            .raw
                             .labels
                             .get(&t)
-                            .or_else(|| r.labels.range(t..).next().map(|(_, d)| d))
+                            .or_else(|| r.raw.labels.range(t..).next().map(|(_, d)| d))
                             .ok_or_else(|| LeRobotError::Episode {
                                 path: path.clone(),
                                 detail: "has no label images (/world/masks) for --with-flow".into(),

@@ -4,7 +4,6 @@
 
 use flowrt_episode::{Channel, ReadError, Recording, json};
 use flowrt_runtime::motion::TcpPose;
-use foxglove::Decode;
 use rt_config::Teleop;
 
 /// A pixel changed when it moved by more than this of full scale (sensor noise stays below).
@@ -81,12 +80,9 @@ fn span<T>(
 fn frame_motion(rec: &Recording, trim_pixels: f64) -> Result<Option<(u64, u64)>, ReadError> {
     let agent = || -> Result<_, ReadError> {
         Ok(rec
-            .messages()?
-            .filter(|m| m.channel.topic == Channel::FramesAgent.topic())
-            .filter_map(|m| {
-                let image = foxglove::messages::RawImage::decode(&m.data[..]).ok()?;
-                Some((m.log_time, image.data))
-            }))
+            .frames(Channel::FramesAgent.topic())?
+            .filter_map(|f| f.ok())
+            .map(|f| (f.message.log_time, f.image.data)))
     };
     let mut frames = agent()?;
     let Some(first) = frames.next() else {

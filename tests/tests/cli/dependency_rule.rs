@@ -76,11 +76,24 @@ fn the_runtime_links_no_candle_and_the_models_no_ipc() {
 
 #[test]
 fn the_recorder_and_the_camera_link_no_models() {
-    for package in ["flowrt-recorder", "flowrt-camera", "flowrt-episode"] {
+    for package in [
+        "flowrt-recorder",
+        "flowrt-live",
+        "flowrt-camera",
+        "flowrt-episode",
+    ] {
         assert_free_of(
             package,
             &["candle-core", "tokenizers", "flowrt-models", "flowrt-learn"],
         );
+    }
+}
+
+#[test]
+fn only_the_live_view_links_a_network_server() {
+    // The recorder shares flowrt-live's tap, not its WebSocket server and async runtime.
+    for package in ["flowrt-recorder", "flowrt-episode", "flowrt-servo"] {
+        assert_free_of(package, &["tokio", "tungstenite", "tokio-tungstenite"]);
     }
 }
 
@@ -92,6 +105,7 @@ fn no_service_links_the_offline_toolchain() {
         "flowrt-predictor",
         "flowrt-policy",
         "flowrt-recorder",
+        "flowrt-live",
         "flowrt-ursim",
     ] {
         assert_free_of(

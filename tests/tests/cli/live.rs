@@ -22,20 +22,32 @@ const CHANNELS: [(&str, &str, &str); 5] = [
     ("/servo/events", "flowrt.ServoEvent", "json"),
 ];
 
-/// Receives for `d` and counts messages per topic; the newest robot state's `host_ns`.
-fn receive_for(viewer: &mut Viewer, d: Duration) -> (BTreeMap<String, u64>, u64) {
+/// What a stretch of viewing received: messages per topic, the newest robot state's `host_ns`
+/// and the largest servo wake-up latency the states carried.
+struct Received {
+    counts: BTreeMap<String, u64>,
+    newest_host_ns: u64,
+    max_wake_latency_ns: u64,
+}
+
+fn receive_for(viewer: &mut Viewer, d: Duration) -> Received {
     let end = Instant::now() + d;
-    let mut counts = BTreeMap::new();
-    let mut newest_host_ns = 0;
+    let mut r = Received {
+        counts: BTreeMap::new(),
+        newest_host_ns: 0,
+        max_wake_latency_ns: 0,
+    };
     while Instant::now() < end {
         let m = viewer.receive();
         if m.topic == "/robot/state" {
             let state: serde_json::Value = serde_json::from_slice(&m.payload).unwrap();
-            newest_host_ns = state["host_ns"].as_u64().expect("host_ns in robot/state");
+            r.newest_host_ns = state["host_ns"].as_u64().expect("host_ns in robot/state");
+            let wake = state["wake_latency_ns"].as_u64().expect("wake_latency_ns");
+            r.max_wake_latency_ns = r.max_wake_latency_ns.max(wake);
         }
-        *counts.entry(m.topic).or_default() += 1;
+        *r.counts.entry(m.topic).or_default() += 1;
     }
-    (counts, newest_host_ns)
+    r
 }
 
 /// Servo events of `kind` from `from` on.
@@ -89,10 +101,19 @@ fn a_viewer_receives_the_running_deployment_and_a_stalled_one_holds_up_nothing()
 
     up.pump();
     let before = up.events.len();
-    let (alone, _) = receive_for(&mut viewer, Duration::from_secs(5));
+    let Received {
+        counts: alone,
+        max_wake_latency_ns,
+        ..
+    } = receive_for(&mut viewer, Duration::from_secs(5));
     up.pump();
     let stall_from = up.events.len();
-    println!("one viewer, 5 s: {alone:?}");
+    println!("one viewer, 5 s: {alone:?}; servo wake-up latency up to {max_wake_latency_ns} ns");
+    // Every tick's wake-up latency rides on its state: no thread wakes to the nanosecond.
+    assert!(
+        max_wake_latency_ns > 0,
+        "robot/state carried no wake-up latency"
+    );
     for topic in &topics {
         assert!(
             alone.get(*topic).is_some_and(|&n| n > 0),
@@ -109,7 +130,11 @@ fn a_viewer_receives_the_running_deployment_and_a_stalled_one_holds_up_nothing()
     let mut stalled = Viewer::connect(port, Duration::from_secs(5));
     stalled.wait_advertised(&topics);
     stalled.subscribe(&topics);
-    let (beside, newest_host_ns) = receive_for(&mut viewer, Duration::from_secs(8));
+    let Received {
+        counts: beside,
+        newest_host_ns,
+        ..
+    } = receive_for(&mut viewer, Duration::from_secs(8));
     up.pump();
     println!("beside a stalled viewer, 8 s: {beside:?}");
     // The first viewer is served as before: every topic at a rate like the one alone, and the
