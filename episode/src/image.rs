@@ -33,6 +33,30 @@ pub struct RawImage<'a> {
     pub data: &'a [u8],
 }
 
+impl<'a> RawImage<'a> {
+    /// Tightly packed `rgb8` pixels (stamped by the writer).
+    pub fn rgb8(frame_id: &'a str, width: u32, height: u32, data: &'a [u8]) -> Self {
+        Self {
+            stamp_unix_ns: 0,
+            frame_id,
+            width,
+            height,
+            encoding: "rgb8",
+            step: width * 3,
+            data,
+        }
+    }
+
+    /// Tightly packed `mono8` pixels (a label image; stamped by the writer).
+    pub fn mono8(frame_id: &'a str, width: u32, height: u32, data: &'a [u8]) -> Self {
+        Self {
+            encoding: "mono8",
+            step: width,
+            ..Self::rgb8(frame_id, width, height, data)
+        }
+    }
+}
+
 impl RawImage<'_> {
     /// Replaces `out` with the protobuf encoding (the buffer keeps its capacity across frames).
     pub fn encode_into(&self, out: &mut Vec<u8>) {

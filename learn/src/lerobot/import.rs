@@ -440,38 +440,14 @@ pub fn run(args: &ImportArgs) -> Result<ImportReport, LeRobotError> {
                         .chunks_exact(3)
                         .map(|p| if p[0] > 127 { labels_value } else { 0 })
                         .collect();
-                    let img = RawImage {
-                        stamp_unix_ns: 0,
-                        frame_id: "labels",
-                        width: f.width,
-                        height: f.height,
-                        encoding: "mono8",
-                        step: f.width,
-                        data: &mono,
-                    };
+                    let img = RawImage::mono8("labels", f.width, f.height, &mono);
                     w.write_image(Channel::WorldMasks, img, t, t)?;
                 } else {
-                    let img = RawImage {
-                        stamp_unix_ns: 0,
-                        frame_id: name,
-                        width: f.width,
-                        height: f.height,
-                        encoding: "rgb8",
-                        step: f.width * 3,
-                        data: &f.data,
-                    };
+                    let img = RawImage::rgb8(name, f.width, f.height, &f.data);
                     w.write_image(*channel, img, t, t)?;
                     if *channel == Channel::FramesAgent && map.mask.is_none() {
                         let empty = vec![0u8; (f.width * f.height) as usize];
-                        let img = RawImage {
-                            stamp_unix_ns: 0,
-                            frame_id: "labels",
-                            width: f.width,
-                            height: f.height,
-                            encoding: "mono8",
-                            step: f.width,
-                            data: &empty,
-                        };
+                        let img = RawImage::mono8("labels", f.width, f.height, &empty);
                         w.write_image(Channel::WorldMasks, img, t, t)?;
                     }
                 }
