@@ -4,7 +4,7 @@
 //!
 //! It never holds anything up: it is one more subscriber on the bus, which drops a slow
 //! subscriber's oldest samples and counts them, and each viewer has a bounded queue of its own
-//! ([`viewer`]).
+//! ([`viewer`]). With no viewer connected it reads the bus and encodes nothing.
 
 mod viewer;
 
@@ -62,7 +62,11 @@ pub fn run(process: &mut Process) -> Result<Report, StartError> {
         if viewer.take_subscribed() {
             tap.restart();
         }
-        tap.drain(&mut |messages| messages.for_each(|m| viewer.log(&m)));
+        if viewer.viewers() == 0 {
+            tap.discard();
+        } else {
+            tap.drain(&mut |messages| messages.for_each(|m| viewer.log(&m)));
+        }
         if last_status.elapsed() >= Duration::from_secs(1) {
             last_status = Instant::now();
             process.health().status(&format!(

@@ -130,6 +130,24 @@ impl Tap {
         self.drain_small(sink);
     }
 
+    /// Reads everything that arrived since the last drain and encodes nothing: a sink no one
+    /// reads (flowrt-live without viewers) spends no encoder time, and the queues stay short.
+    pub fn discard(&mut self) {
+        let p = &self.ports;
+        while let Ok(Some(_)) = p.agent.receive() {
+            self.frames_seen += 1;
+        }
+        while let Ok(Some(_)) = p.hand.receive() {
+            self.frames_seen += 1;
+        }
+        while let Ok(Some(_)) = p.masks.receive() {}
+        while let Ok(Some(_)) = p.flow.receive() {}
+        while let Ok(Some(_)) = p.actions.receive() {}
+        while let Ok(Some(_)) = p.state.receive() {}
+        while let Ok(Some(_)) = p.events.receive() {}
+        while let Ok(Some(_)) = p.requests.receive() {}
+    }
+
     fn drain_small(&mut self, sink: &mut impl FnMut(Messages<'_>)) {
         let (ports, encoder) = (&self.ports, &mut self.encoder);
         while let Ok(Some(s)) = ports.actions.receive() {
