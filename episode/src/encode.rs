@@ -536,6 +536,19 @@ impl Encoder {
         self.messages()
     }
 
+    /// A sample that is one JSON message on `channel`.
+    fn single<T: Serialize>(
+        &mut self,
+        channel: Channel,
+        value: &T,
+        publish_ns: u64,
+        received_ns: u64,
+    ) -> Messages<'_> {
+        self.begin();
+        self.json(channel, value, publish_ns, received_ns);
+        self.messages()
+    }
+
     /// An action chunk: `/actions`.
     pub fn chunk(
         &mut self,
@@ -543,14 +556,12 @@ impl Encoder {
         publish_ns: u64,
         received_ns: u64,
     ) -> Messages<'_> {
-        self.begin();
-        self.json(
+        self.single(
             Channel::Actions,
             &json::ActionChunk::from(c),
             publish_ns,
             received_ns,
-        );
-        self.messages()
+        )
     }
 
     /// A servo event: `/servo/events`.
@@ -560,14 +571,12 @@ impl Encoder {
         publish_ns: u64,
         received_ns: u64,
     ) -> Messages<'_> {
-        self.begin();
-        self.json(
+        self.single(
             Channel::ServoEvents,
             &json::ServoEvent::from(e),
             publish_ns,
             received_ns,
-        );
-        self.messages()
+        )
     }
 
     /// An inference request: `/infer/request`.
@@ -577,14 +586,12 @@ impl Encoder {
         publish_ns: u64,
         received_ns: u64,
     ) -> Messages<'_> {
-        self.begin();
-        self.json(
+        self.single(
             Channel::InferRequest,
             &json::InferRequest::from(r),
             publish_ns,
             received_ns,
-        );
-        self.messages()
+        )
     }
 }
 
